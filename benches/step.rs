@@ -82,6 +82,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         alpha: 2.0e-5,
         beta: 0.8,
         sweeps: 1,
+        pressure: eisph_physics::solver::PressureModel::Eisph,
         allow_negative_pressure: false,
         lattice_normalisation: true,
         ghost_surface: true,

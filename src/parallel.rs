@@ -317,6 +317,34 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
     fn sum(&mut self, values: &mut [f64]) -> Result<(), String> {
         self.comm.sum(values).map_err(|e| e.to_string())
     }
+
+    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), String> {
+        if self.comm.size() == 1 {
+            return Ok(());
+        }
+        let mine: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let decode = |b: &[u8]| -> Vec<i128> {
+            b.chunks_exact(16).map(|c| i128::from_le_bytes(c.try_into().unwrap_or([0; 16]))).collect()
+        };
+        let total = match self.comm.gather(mine).map_err(|e| e.to_string())? {
+            Some(parts) => {
+                let mut acc = vec![0i128; values.len()];
+                for part in &parts {
+                    for (a, v) in acc.iter_mut().zip(decode(part)) {
+                        *a = a.wrapping_add(v);
+                    }
+                }
+                acc.iter().flat_map(|v| v.to_le_bytes()).collect()
+            }
+            None => Vec::new(),
+        };
+        let back = decode(&self.comm.broadcast(total).map_err(|e| e.to_string())?);
+        if back.len() != values.len() {
+            return Err("integer reduction of mismatched lengths".into());
+        }
+        values.copy_from_slice(&back);
+        Ok(())
+    }
 }
 
 #[cfg(test)]

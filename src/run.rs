@@ -120,6 +120,9 @@ pub struct Summary {
     pub peak_memory_per_particle_bytes: Option<f64>,
     pub snapshots: usize,
     pub last_dt_s: f64,
+    /// ISPH: mean Krylov iterations per step and the last solve's relative residual.
+    pub isph_iterations_per_step: Option<f64>,
+    pub isph_last_residual: Option<f64>,
     pub final_gauges: Vec<(String, f64)>,
     pub parallel: Parallel,
     /// The scene as parsed, defaults filled in.
@@ -392,6 +395,7 @@ fn run_rank<C: Comm, const D: usize>(
         gauges.write_plots(&opts.out)?;
     }
     let steps = solver.steps().max(1) as f64;
+    let isph = matches!(solver.params().pressure, eisph_physics::solver::PressureModel::Isph { .. });
     let peak = peak_memory_bytes();
     let summary = Summary {
         eisph_version: env!("CARGO_PKG_VERSION"),
@@ -408,6 +412,8 @@ fn run_rank<C: Comm, const D: usize>(
         peak_memory_per_particle_bytes: peak.map(|b| b as f64 / counts.total as f64),
         snapshots: written,
         last_dt_s: solver.last_stats().dt,
+        isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
+        isph_last_residual: isph.then(|| solver.last_solve().residual),
         final_gauges: gauges.latest(),
         parallel: Parallel {
             backend: ex.comm().backend(),

@@ -125,6 +125,11 @@ pub enum PressureSolver {
     /// K explicit sweeps per step ([O17]).
     #[default]
     Eisph,
+    /// The same stabilised Poisson equation solved to `tolerance` every step ([A12]),
+    /// Jacobi-preconditioned BiCGStab on the matrix-free operator.
+    Isph,
+    /// Weakly compressible: Tait equation of state, δ-SPH density diffusion.
+    Wcsph,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -152,10 +157,48 @@ pub struct Pressure {
     pub lattice_normalisation: bool,
     #[serde(default = "yes")]
     pub ghost_surface: bool,
+    /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// isph: iteration cap of one solve.
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: usize,
+    /// wcsph: numerical sound speed c0 (default 10 √(2 g H), H the fluid's height).
+    #[serde(default)]
+    pub sound_speed_m_s: Option<f64>,
+    /// wcsph: δ of the Molteni & Colagrossi density diffusion.
+    #[serde(default = "default_delta")]
+    pub density_diffusion: f64,
+    /// wcsph: Monaghan artificial viscosity α.
+    #[serde(default = "default_artificial_viscosity")]
+    pub artificial_viscosity: f64,
+    /// wcsph: acoustic Courant number, Δt ≤ C h / (c0 + |u|max).
+    #[serde(default = "default_acoustic_cfl")]
+    pub acoustic_cfl: f64,
+}
+
+fn default_tolerance() -> f64 {
+    1.0e-6
+}
+
+fn default_max_iterations() -> usize {
+    1000
+}
+
+fn default_delta() -> f64 {
+    0.1
+}
+
+fn default_artificial_viscosity() -> f64 {
+    0.01
+}
+
+fn default_acoustic_cfl() -> f64 {
+    0.2
 }
 
 fn default_alpha() -> f64 {
-    2.0e-4
+    2.0e-5
 }
 
 fn default_beta() -> f64 {
@@ -176,6 +219,12 @@ impl Default for Pressure {
             negative_pressure: NegativePressure::default(),
             lattice_normalisation: true,
             ghost_surface: true,
+            tolerance: default_tolerance(),
+            max_iterations: default_max_iterations(),
+            sound_speed_m_s: None,
+            density_diffusion: default_delta(),
+            artificial_viscosity: default_artificial_viscosity(),
+            acoustic_cfl: default_acoustic_cfl(),
         }
     }
 }
@@ -342,7 +391,7 @@ impl Scene {
                 file: path.to_path_buf(),
                 line,
                 column,
-                key: String::new(),
+                key: e.span().map(|s| key_at(text, s.start)).unwrap_or_default(),
                 message: e.message().trim().to_string(),
             }
         })?;
@@ -390,6 +439,21 @@ impl Scene {
         if p.sweeps == 0 {
             return Err(invalid("pressure.sweeps", "must be at least 1"));
         }
+        if !(p.tolerance > 0.0 && p.tolerance < 1.0) {
+            return Err(invalid(
+                "pressure.tolerance",
+                format!("{} is outside 0 … 1 (a relative residual)", p.tolerance),
+            ));
+        }
+        if p.max_iterations == 0 {
+            return Err(invalid("pressure.max_iterations", "must be at least 1"));
+        }
+        if let Some(c) = p.sound_speed_m_s {
+            positive("pressure.sound_speed_m_s", c)?;
+        }
+        non_negative("pressure.density_diffusion", p.density_diffusion)?;
+        non_negative("pressure.artificial_viscosity", p.artificial_viscosity)?;
+        positive("pressure.acoustic_cfl", p.acoustic_cfl)?;
         match &self.time_step {
             TimeStep::Fixed { dt_s } => positive("time_step.dt_s", *dt_s)?,
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {
@@ -500,6 +564,40 @@ pub fn line_column(text: &str, at: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rfind('\n').map_or(at, |n| at - n - 1) + 1;
     (line, column)
+}
+
+/// The dotted key whose line holds byte `at`: the table header above it (`[[gauge]]`
+/// counted as `gauge[k]`) and the key before the line's `=`; empty where there is none.
+fn key_at(text: &str, at: usize) -> String {
+    let at = at.min(text.len());
+    let line_start = text[..at].rfind('\n').map_or(0, |n| n + 1);
+    let line_end = text[at..].find('\n').map_or(text.len(), |n| at + n);
+    let line = &text[line_start..line_end];
+    let key = line.split_once('=').map(|(k, _)| k.trim().trim_matches('"').to_string()).unwrap_or_default();
+    let mut table = String::new();
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for l in text[..line_start].lines().map(str::trim) {
+        if let Some(name) = l.strip_prefix("[[").and_then(|r| r.split_once("]]")).map(|(n, _)| n.trim()) {
+            let k = match counts.iter_mut().find(|(n, _)| n == name) {
+                Some((_, c)) => {
+                    *c += 1;
+                    *c
+                }
+                None => {
+                    counts.push((name.to_string(), 0));
+                    0
+                }
+            };
+            table = format!("{name}[{k}]");
+        } else if let Some(name) = l.strip_prefix('[').and_then(|r| r.split_once(']')).map(|(n, _)| n.trim()) {
+            table = name.to_string();
+        }
+    }
+    match (table.is_empty(), key.is_empty()) {
+        (_, true) => table,
+        (true, false) => key,
+        (false, false) => format!("{table}.{key}"),
+    }
 }
 
 /// Byte span of a dotted key path (`gauge[2].reference.file`) in the TOML text: the value

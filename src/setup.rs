@@ -1,7 +1,8 @@
 //! From a scene to a ready solver: parameters, particles with global ids, domain box.
 
-use crate::scene::{InitialPressure, NegativePressure, Scene, TimeStep, WallKind};
+use crate::scene::{InitialPressure, NegativePressure, PressureSolver, Scene, TimeStep, WallKind};
 use eisph_physics::geometry::{Aabb, Builder, GeometryError, wall_layers};
+use eisph_physics::solver::PressureModel;
 use eisph_physics::{Params, Particles, Solver, TimeStepPolicy, Vector};
 use thiserror::Error;
 
@@ -31,6 +32,19 @@ pub fn params(scene: &Scene) -> Params {
         alpha: p.alpha,
         beta: p.beta,
         sweeps: p.sweeps,
+        pressure: match p.solver {
+            PressureSolver::Eisph => PressureModel::Eisph,
+            PressureSolver::Isph => PressureModel::Isph { tolerance: p.tolerance, max_iterations: p.max_iterations },
+            PressureSolver::Wcsph => PressureModel::Wcsph {
+                sound_speed: p
+                    .sound_speed_m_s
+                    .unwrap_or_else(|| 10.0 * (2.0 * scene.fluid.gravity_m_s2 * fluid_height(scene)).sqrt()),
+                gamma: 7.0,
+                delta: p.density_diffusion,
+                artificial_viscosity: p.artificial_viscosity,
+                acoustic_cfl: p.acoustic_cfl,
+            },
+        },
         allow_negative_pressure: p.negative_pressure == NegativePressure::Allow,
         lattice_normalisation: p.lattice_normalisation,
         ghost_surface: p.ghost_surface,
@@ -41,6 +55,14 @@ pub fn params(scene: &Scene) -> Params {
             }
         },
     }
+}
+
+/// Height of the fluid: from the lowest bottom to the highest top of its blocks [m].
+pub fn fluid_height(scene: &Scene) -> f64 {
+    let d = scene.simulation.dimension;
+    let lo = scene.fluid_blocks.iter().map(|b| b.min_m[d - 1]).fold(f64::INFINITY, f64::min);
+    let hi = scene.fluid_blocks.iter().map(|b| b.max_m[d - 1]).fold(f64::NEG_INFINITY, f64::max);
+    (hi - lo).max(0.0)
 }
 
 /// The box every particle of the scene starts in, walls included.

@@ -74,3 +74,21 @@ fn dam_break_3d_is_bitwise_identical_for_any_ranks_and_threads() {
         ],
     );
 }
+
+/// The reference solvers keep the contract too: ISPH's dot products are exact integer sums
+/// (the Krylov iteration takes the same path on any decomposition) and WCSPH's half step
+/// exchanges ρ and u. Coarse 2-D (a/20) with three ranks and with two threads.
+#[test]
+fn reference_solvers_are_bitwise_identical_for_any_ranks_and_threads() {
+    for solver in ["isph", "wcsph"] {
+        let scene = common::case_with(
+            "dam_break_2d",
+            &[
+                ("simulation.dx_m", "0.0073"),
+                ("simulation.output_interval_s", "1.0"),
+                ("pressure.solver", &format!("{solver:?}")),
+            ],
+        );
+        contract(&format!("2d-{solver}"), scene, &[(1, None, 2), (3, None, 1)]);
+    }
+}

@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod geometry;
+pub mod isph;
 pub mod kernel;
 pub mod lattice;
 pub mod neighbours;

@@ -8,11 +8,12 @@
 //! density, u* after predict, p after each sweep) and migration after the correction; the
 //! stage methods below take the block list they run over for that reason.
 
+use crate::isph::{Krylov, SolveReport};
 use crate::kernel::{Kernel, KernelKind};
 use crate::neighbours::{BlockNeighbours, CellGrid};
 use crate::par::{Split, for_blocks, lend};
 use crate::particles::{Kind, Particles};
-use crate::stages::{self, Constants};
+use crate::stages::{self, Constants, Wcsph};
 use crate::subdomain::Subdomain;
 use crate::vector::Vector;
 use rayon::ThreadPool;
@@ -34,6 +35,19 @@ pub enum TimeStepPolicy {
         force: f64,
         dt_max: f64,
     },
+}
+
+/// How the pressure is found each step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum PressureModel {
+    /// `Params::sweeps` explicit Jacobi sweeps of the stabilised Poisson equation ([O17]).
+    Eisph,
+    /// The same equation solved to a relative residual by BiCGStab ([A12]).
+    Isph { tolerance: f64, max_iterations: usize },
+    /// Weakly compressible SPH: Tait equation of state p = B((ρ/ρ0)^γ − 1), B = c0² ρ0/γ,
+    /// continuity density with δ-SPH diffusion (Molteni & Colagrossi 2009), Monaghan
+    /// artificial viscosity; Δt also ≤ `acoustic_cfl` h/(c0 + |u|max).
+    Wcsph { sound_speed: f64, gamma: f64, delta: f64, artificial_viscosity: f64, acoustic_cfl: f64 },
 }
 
 /// Physical and numerical parameters of a run.
@@ -58,6 +72,7 @@ pub struct Params {
     pub beta: f64,
     /// Explicit pressure sweeps per step (K).
     pub sweeps: usize,
+    pub pressure: PressureModel,
     pub allow_negative_pressure: bool,
     /// Normalise W, ∇W and the Laplacian on the rest lattice ([`crate::lattice`]).
     pub lattice_normalisation: bool,
@@ -103,8 +118,32 @@ impl Params {
         }
     }
 
+    /// The weakly compressible constants, when that is the pressure model.
+    pub fn wcsph(&self) -> Option<Wcsph> {
+        match self.pressure {
+            PressureModel::Wcsph { sound_speed, gamma, delta, artificial_viscosity, .. } => Some(Wcsph {
+                c0: sound_speed,
+                gamma,
+                stiffness: sound_speed * sound_speed * self.rho0 / gamma,
+                delta,
+                alpha_av: artificial_viscosity,
+            }),
+            _ => None,
+        }
+    }
+
     /// Δt for the given maximum speed and acceleration.
     pub fn dt_for(&self, max_speed: f64, max_accel: f64) -> f64 {
+        let acoustic = match self.pressure {
+            PressureModel::Wcsph { sound_speed, acoustic_cfl, .. } => {
+                acoustic_cfl * self.h() / (sound_speed + max_speed)
+            }
+            _ => f64::INFINITY,
+        };
+        self.dt_unlimited(max_speed, max_accel).min(acoustic)
+    }
+
+    fn dt_unlimited(&self, max_speed: f64, max_accel: f64) -> f64 {
         match self.time_step {
             TimeStepPolicy::Fixed { dt } => dt,
             TimeStepPolicy::Adaptive { cfl, viscous, force, dt_max } => {
@@ -177,6 +216,9 @@ pub trait Exchange<const D: usize> {
     fn max(&mut self, values: &mut [f64]) -> Result<(), String>;
     /// Element-wise sum over all subdomains in rank order (diagnostics only).
     fn sum(&mut self, values: &mut [f64]) -> Result<(), String>;
+    /// Element-wise integer sum over all subdomains: exact, so order independent (for
+    /// reproducible dot products).
+    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), String>;
 }
 
 /// The single subdomain: no neighbours, reductions are identities.
@@ -207,6 +249,9 @@ impl<const D: usize> Exchange<D> for Local {
         Ok(())
     }
     fn sum(&mut self, _: &mut [f64]) -> Result<(), String> {
+        Ok(())
+    }
+    fn sum_i128(&mut self, _: &mut [i128]) -> Result<(), String> {
         Ok(())
     }
 }
@@ -241,24 +286,34 @@ pub struct StepStats {
 
 /// Per-step scratch arrays, owned by the solver and reused every step.
 #[derive(Clone, Debug, Default)]
-struct Scratch<const D: usize> {
+pub(crate) struct Scratch<const D: usize> {
     vel_star: Vec<Vector<D>>,
-    source: Vec<f64>,
+    pub(crate) source: Vec<f64>,
     p_next: Vec<f64>,
     acc: Vec<Vector<D>>,
+    /// WCSPH: the state at the start of the step.
+    x0: Vec<Vector<D>>,
+    u0: Vec<Vector<D>>,
+    rho0: Vec<f64>,
 }
 
 pub struct Solver<const D: usize> {
     params: Params,
-    consts: Constants,
+    pub(crate) consts: Constants,
     pub sub: Subdomain<D>,
-    scratch: Scratch<D>,
+    pub(crate) scratch: Scratch<D>,
     time: f64,
-    steps: u64,
+    pub(crate) steps: u64,
     dt_next: f64,
     last: StepStats,
-    pool: Option<Arc<ThreadPool>>,
+    pub(crate) pool: Option<Arc<ThreadPool>>,
     recorder: Option<Arc<dyn Recorder>>,
+    pub(crate) krylov: Krylov,
+    last_solve: SolveReport,
+    /// Krylov iterations of all ISPH solves so far.
+    solve_iterations: u64,
+    /// WCSPH: ρ has been set from the initial pressure (it is a state variable there).
+    wcsph_ready: bool,
 }
 
 /// Fills the halo part of a stage's output from its border part (through the neighbours).
@@ -393,6 +448,10 @@ impl<const D: usize> Solver<D> {
             last: StepStats::default(),
             pool: None,
             recorder: None,
+            krylov: Krylov::default(),
+            last_solve: SolveReport::default(),
+            solve_iterations: 0,
+            wcsph_ready: false,
         }
     }
 
@@ -407,10 +466,39 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Distributes and builds the lists of the current state, and its ⟨ρ⟩.
+    /// Under WCSPH, where ρ is a state variable, ρ comes from the initial pressure instead.
     pub fn prepare(&mut self, ex: &mut dyn Exchange<D>) -> Result<(), SolverError> {
         self.neighbours(ex)?;
-        self.refresh_density();
+        match self.params.wcsph() {
+            Some(w) if !self.wcsph_ready => {
+                let n = self.sub.n_owned();
+                let ps = &mut self.sub.particles;
+                for i in 0..n {
+                    if ps.kind[i] != Kind::Dummy {
+                        let p = if ps.kind[i] == Kind::Wall { ps.p[i].max(0.0) } else { ps.p[i] };
+                        ps.rho[i] = w.density(&self.consts, p);
+                        ps.p[i] = w.pressure(&self.consts, ps.rho[i]);
+                    }
+                }
+                self.wcsph_ready = true;
+                // walls' fresh ρ reach the halo with the next redistribution
+                self.neighbours(ex)?;
+                self.wcsph_dummies(ex, &w)?;
+            }
+            Some(_) => {}
+            None => self.refresh_density(),
+        }
         Ok(())
+    }
+
+    /// Krylov iterations of all ISPH solves so far (zero for the other models).
+    pub fn solve_iterations(&self) -> u64 {
+        self.solve_iterations
+    }
+
+    /// How the last ISPH solve went (zero otherwise).
+    pub fn last_solve(&self) -> SolveReport {
+        self.last_solve
     }
 
     pub fn params(&self) -> &Params {
@@ -454,12 +542,27 @@ impl<const D: usize> Solver<D> {
     pub fn step_with(&mut self, ex: &mut dyn Exchange<D>) -> Result<StepStats, SolverError> {
         let dt = self.dt_next;
         let g = Vector::<D>::vertical(-self.params.gravity_at(self.time));
-        self.density_predict(ex, g, dt)?;
-        self.source_sweep(ex, g, dt)?;
-        for _ in 1..self.params.sweeps.max(1) {
-            self.pressure_sweep(ex, g)?;
-        }
-        let mut stats = self.correct(dt)?;
+        let mut stats = match self.params.pressure {
+            PressureModel::Eisph => {
+                self.density_predict(ex, g, dt)?;
+                self.source_sweep(ex, g, dt)?;
+                for _ in 1..self.params.sweeps.max(1) {
+                    self.pressure_sweep(ex, g)?;
+                }
+                self.correct(dt)?
+            }
+            PressureModel::Isph { tolerance, max_iterations } => {
+                self.density_predict(ex, g, dt)?;
+                self.source_sweep(ex, g, dt)?;
+                self.last_solve = self.isph_solve(ex, g, tolerance, max_iterations)?;
+                self.solve_iterations += self.last_solve.iterations as u64;
+                self.correct(dt)?
+            }
+            PressureModel::Wcsph { .. } => {
+                let w = self.params.wcsph().expect("the model is WCSPH");
+                self.wcsph_advance(ex, &w, g, dt)?
+            }
+        };
         let mut extremes = [stats.max_speed, stats.max_accel];
         ex.max(&mut extremes).map_err(|m| self.exchange_error(m))?;
         [stats.max_speed, stats.max_accel] = extremes;
@@ -467,6 +570,9 @@ impl<const D: usize> Solver<D> {
         self.steps += 1;
         self.dt_next = self.params.dt_for(stats.max_speed, stats.max_accel);
         self.neighbours(ex)?;
+        if let Some(w) = self.params.wcsph() {
+            self.wcsph_dummies(ex, &w)?;
+        }
         let mut sums = [stats.kinetic_energy, self.sub.n_owned() as f64];
         ex.sum(&mut sums).map_err(|m| self.exchange_error(m))?;
         stats.kinetic_energy = sums[0];
@@ -504,6 +610,9 @@ impl<const D: usize> Solver<D> {
     /// ⟨ρ⟩ of the owned particles at their current positions, for output and probes (the
     /// step computes it again with the predictor; nothing is exchanged).
     pub fn refresh_density(&mut self) {
+        if self.params.wcsph().is_some() {
+            return; // ρ is a state variable there
+        }
         let c = self.consts;
         let run = StageRun { pool: self.pool.as_deref(), recorder: None, parallel: self.sub.parallel() };
         let (blocks, _, ps) = self.sub.stage_view_mut();
@@ -636,5 +745,163 @@ impl<const D: usize> Solver<D> {
         stats.max_speed = stats.max_speed.sqrt();
         stats.max_accel = stats.max_accel.sqrt();
         Ok(stats)
+    }
+
+    /// WCSPH dummies: p_d = p_w + ρ0 g·(x_d − x_w) of their wall particle (0 for a dry
+    /// wall, as in the EISPH sweep) and ρ_d from the equation of state; the halo's p from
+    /// the neighbours, its dummies' ρ from that p.
+    fn wcsph_dummies(&mut self, ex: &mut dyn Exchange<D>, w: &Wcsph) -> Result<(), SolverError> {
+        let c = self.consts;
+        let g = Vector::<D>::vertical(-self.params.gravity_at(self.time));
+        let n = self.sub.n_owned();
+        let n_interior = self.sub.n_interior();
+        let (_, parent, ps) = self.sub.stage_view_mut();
+        for i in 0..n {
+            if ps.kind[i] == Kind::Dummy {
+                let pw = ps.p[parent[i] as usize];
+                ps.p[i] = if pw != 0.0 {
+                    (pw + c.rho0 * g.dot(ps.pos[i] - ps.pos[parent[i] as usize])).max(0.0)
+                } else {
+                    0.0
+                };
+                ps.rho[i] = w.density(&c, ps.p[i]);
+            }
+        }
+        if ex.has_halo() {
+            let (owned, halo) = ps.p.split_at_mut(n);
+            ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo).map_err(|m| self.exchange_error(m))?;
+            let ps = &mut self.sub.particles;
+            for i in n..ps.len() {
+                if ps.kind[i] == Kind::Dummy {
+                    ps.rho[i] = w.density(&c, ps.p[i]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One WCSPH step, the symplectic predictor–corrector of DualSPHysics (Monaghan 1989;
+    /// Gómez-Gesteira et al. 2012): rates at step n, a half step of every owned particle,
+    /// ρ and u of the halo's half step from the neighbours (x of the halo from its own u),
+    /// rates at n + ½, then
+    ///
+    /// ```text
+    /// u^{n+1} = u^n + Δt a^{n+½},  x^{n+1} = x^n + Δt (u^n + u^{n+1})/2,  ρ^{n+1} = ρ^n + Δt dρ^{n+½}
+    /// ```
+    ///
+    /// (walls keep ρ ≥ ρ0; dummies keep the pressure of the step's start). A one-pass
+    /// update (u and ρ from the rates at n) is unstable on the acoustic modes: still water
+    /// at dx = 0.05 lost 36 % of its pressure accuracy in 3 s at Δt = 0.2 h/c0.
+    fn wcsph_advance(
+        &mut self,
+        ex: &mut dyn Exchange<D>,
+        w: &Wcsph,
+        g: Vector<D>,
+        dt: f64,
+    ) -> Result<StepStats, SolverError> {
+        let n = self.sub.n_owned();
+        let n_interior = self.sub.n_interior();
+        let total = self.sub.particles.len();
+        let c = self.consts;
+        // rates at n
+        self.wcsph_rates(w, g)?;
+        let s = &mut self.scratch;
+        s.x0.clear();
+        s.u0.clear();
+        s.rho0.clear();
+        let ps = &mut self.sub.particles;
+        s.x0.extend_from_slice(&ps.pos[..total]);
+        s.u0.extend_from_slice(&ps.vel[..total]);
+        s.rho0.extend_from_slice(&ps.rho[..total]);
+        let half = 0.5 * dt;
+        for i in 0..n {
+            match ps.kind[i] {
+                Kind::Dummy => {}
+                Kind::Wall => ps.rho[i] = (ps.rho[i] + half * s.source[i]).max(c.rho0),
+                Kind::Fluid => {
+                    ps.pos[i] += ps.vel[i] * half;
+                    ps.vel[i] += s.acc[i] * half;
+                    ps.rho[i] += half * s.source[i];
+                }
+            }
+        }
+        if ex.has_halo() {
+            for i in n..total {
+                if ps.kind[i] == Kind::Fluid {
+                    ps.pos[i] += ps.vel[i] * half;
+                }
+            }
+            let (rho_owned, rho_halo) = ps.rho.split_at_mut(n);
+            let (vel_owned, vel_halo) = ps.vel.split_at_mut(n);
+            ex.exchange_density_velocity(&rho_owned[n_interior..], &vel_owned[n_interior..], rho_halo, vel_halo)
+                .map_err(|m| SolverError::Exchange { step: self.steps, message: m })?;
+        }
+        for i in 0..total {
+            match ps.kind[i] {
+                Kind::Dummy => {}
+                Kind::Wall => ps.p[i] = w.pressure(&c, ps.rho[i].max(c.rho0)),
+                Kind::Fluid => ps.p[i] = c.clamp(w.pressure(&c, ps.rho[i])),
+            }
+        }
+        // rates at n + ½, then the step from n
+        self.wcsph_rates(w, g)?;
+        let ps = &mut self.sub.particles;
+        let s = &self.scratch;
+        let mut stats = StepStats { dt, ..Default::default() };
+        let mut bad = None;
+        for i in 0..n {
+            match ps.kind[i] {
+                Kind::Dummy => {}
+                Kind::Wall => {
+                    ps.rho[i] = (s.rho0[i] + dt * s.source[i]).max(c.rho0);
+                    ps.p[i] = w.pressure(&c, ps.rho[i]);
+                }
+                Kind::Fluid => {
+                    let u = s.u0[i] + s.acc[i] * dt;
+                    ps.vel[i] = u;
+                    ps.pos[i] = s.x0[i] + (s.u0[i] + u) * half;
+                    ps.rho[i] = s.rho0[i] + dt * s.source[i];
+                    ps.p[i] = c.clamp(w.pressure(&c, ps.rho[i]));
+                    let a2 = s.acc[i].norm2();
+                    let s2 = u.norm2();
+                    if !(s2.is_finite() && a2.is_finite() && ps.rho[i].is_finite()) && bad.is_none() {
+                        bad = Some(i);
+                    }
+                    stats.max_speed = stats.max_speed.max(s2);
+                    stats.max_accel = stats.max_accel.max(a2);
+                    stats.kinetic_energy += 0.5 * c.mass * s2;
+                }
+            }
+        }
+        if let Some(i) = bad {
+            return Err(SolverError::Unstable {
+                step: self.steps,
+                time: self.time,
+                what: "non-finite velocity or density".into(),
+                id: ps.id[i],
+                pos: ps.pos[i].0.to_vec(),
+            });
+        }
+        stats.max_speed = stats.max_speed.sqrt();
+        stats.max_accel = stats.max_accel.sqrt();
+        Ok(stats)
+    }
+
+    /// WCSPH rates of the owned particles from the stored state: acceleration into
+    /// `scratch.acc`, dρ/dt into `scratch.source`.
+    fn wcsph_rates(&mut self, w: &Wcsph, g: Vector<D>) -> Result<(), SolverError> {
+        let c = self.consts;
+        let run =
+            StageRun { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
+        let (blocks, _, ps) = self.sub.stage_view_mut();
+        let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
+        run.run(
+            "wcsph_rates",
+            blocks,
+            (&mut self.scratch.acc[..], &mut self.scratch.source[..]),
+            &|b, out| stages::wcsph_rates(&c, w, b, kind, pos, vel, rho, p, g, out),
+            None,
+        )
+        .map_err(|m| SolverError::Exchange { step: self.steps, message: m })
     }
 }

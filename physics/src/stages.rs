@@ -68,13 +68,13 @@ impl Constants {
     }
 
     #[inline]
-    fn clamp(&self, p: f64) -> f64 {
+    pub(crate) fn clamp(&self, p: f64) -> f64 {
         if self.allow_negative_pressure { p } else { p.max(0.0) }
     }
 
     /// The Laplacian weight −2 m (r·∇W)/(ρ0 (r² + η²)) from r² and F(r).
     #[inline]
-    fn laplacian_weight(&self, r2: f64, f: f64) -> f64 {
+    pub(crate) fn laplacian_weight(&self, r2: f64, f: f64) -> f64 {
         -2.0 * self.mass * self.lap_scale * f * r2 / (self.rho0 * (r2 + self.eta2))
     }
 }
@@ -328,6 +328,99 @@ pub fn pressure_acceleration<const D: usize>(
             grad += r * (c.mass * (pi + p[j] / (rho[j] * rho[j])) * k.f(r.norm()));
         }
         out[li] = -grad;
+    }
+}
+
+/// Constants of the weakly compressible reference solver.
+#[derive(Clone, Copy, Debug)]
+pub struct Wcsph {
+    /// Numerical sound speed c0 [m/s].
+    pub c0: f64,
+    /// Tait exponent γ and stiffness B = c0² ρ0 / γ.
+    pub gamma: f64,
+    pub stiffness: f64,
+    /// δ of the density diffusion.
+    pub delta: f64,
+    /// Monaghan artificial viscosity α.
+    pub alpha_av: f64,
+}
+
+impl Wcsph {
+    /// Tait: p = B ((ρ/ρ0)^γ − 1).
+    #[inline]
+    pub fn pressure(&self, c: &Constants, rho: f64) -> f64 {
+        self.stiffness * ((rho / c.rho0).powf(self.gamma) - 1.0)
+    }
+
+    /// The inverse of [`Self::pressure`]: ρ = ρ0 (1 + p/B)^(1/γ).
+    #[inline]
+    pub fn density(&self, c: &Constants, p: f64) -> f64 {
+        c.rho0 * (1.0 + p / self.stiffness).max(0.0).powf(1.0 / self.gamma)
+    }
+}
+
+/// WCSPH rates in one pass: the acceleration of fluid particles and the density rate of
+/// every particle (continuity; for walls and dummies the dynamic boundary condition of
+/// Crespo et al. 2007: boundary particles gain density as fluid approaches).
+///
+/// ```text
+/// dρ_i/dt = Σ_j m_j (u_i − u_j)·∇W_ij + δ h c0 Σ_j 2 (ρ_j − ρ_i − ρ^H_ji) (r_ji·∇W_ij)/(r² + η²) V_j
+/// du_i/dt = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j² + Π_ij) ∇W_ij + ⟨ν∇²u⟩_i + g
+/// Π_ij = −α_av c0 h (u_ij·r_ij) / (ρ̄_ij (r² + η²)) when u_ij·r_ij < 0
+/// ```
+/// (density diffusion of Molteni & Colagrossi 2009 for fluid pairs only, less the
+/// hydrostatic density difference ρ^H_ji = ρ0² g·(x_j − x_i)/(γB) as in Fourtakas et al.
+/// 2019 and DualSPHysics' default, without which diffusion flattens the hydrostatic
+/// density profile next to walls; artificial viscosity of Monaghan 1992.)
+#[allow(clippy::too_many_arguments)]
+pub fn wcsph_rates<const D: usize>(
+    c: &Constants,
+    w: &Wcsph,
+    nb: &BlockNeighbours,
+    kind: &[Kind],
+    pos: &[Vector<D>],
+    vel: &[Vector<D>],
+    rho: &[f64],
+    p: &[f64],
+    gravity: Vector<D>,
+    (acc_out, drho_out): (&mut [Vector<D>], &mut [f64]),
+) {
+    let k = &c.kernel;
+    let h = k.h();
+    // ρ^H_j − ρ^H_i = ρ0² g·(x_j − x_i) / (γ B), the Tait law linearised at ρ0
+    let hydro = c.rho0 * c.rho0 / (w.gamma * w.stiffness);
+    for (li, i) in nb.range().enumerate() {
+        let (xi, ui, rhoi) = (pos[i], vel[i], rho[i]);
+        let fluid = kind[i] == Kind::Fluid;
+        let pi = p[i] / (rhoi * rhoi);
+        let (mut drho, mut grad, mut visc) = (0.0, Vector::ZERO, Vector::ZERO);
+        for &j in nb.of(li) {
+            let j = j as usize;
+            let r = xi - pos[j];
+            let r2 = r.norm2();
+            let f = k.f(r2.sqrt());
+            let gradw = r * f;
+            let uij = ui - vel[j];
+            drho += c.mass * uij.dot(gradw);
+            if !fluid {
+                continue;
+            }
+            if kind[j] == Kind::Fluid {
+                // r_ji·∇W_ij = −F r²; the hydrostatic part of ρ_j − ρ_i is not diffused
+                let hydrostatic = hydro * gravity.dot(-r);
+                let diff = rho[j] - rhoi - hydrostatic;
+                drho += w.delta * h * w.c0 * 2.0 * diff * (-f * r2) / (r2 + c.eta2) * (c.mass / rho[j]);
+            }
+            let mut term = pi + p[j] / (rho[j] * rho[j]);
+            let ur = uij.dot(r);
+            if ur < 0.0 {
+                term -= w.alpha_av * w.c0 * h * ur / (0.5 * (rhoi + rho[j]) * (r2 + c.eta2));
+            }
+            grad += gradw * (c.mass * term);
+            visc -= uij * (c.nu * c.laplacian_weight(r2, f));
+        }
+        drho_out[li] = drho;
+        acc_out[li] = if fluid { visc + gravity - grad } else { Vector::ZERO };
     }
 }
 

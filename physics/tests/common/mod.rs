@@ -29,6 +29,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         alpha: 0.0,
         beta: 0.97,
         sweeps: 1,
+        pressure: eisph_physics::solver::PressureModel::Eisph,
         allow_negative_pressure: false,
         lattice_normalisation: normalise,
         ghost_surface: false,

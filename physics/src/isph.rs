@@ -1,0 +1,377 @@
+//! The implicit reference solver: the stabilised Poisson equation of [A12] that one EISPH
+//! sweep relaxes, solved to a tolerance every step by Jacobi-preconditioned BiCGStab on
+//! the matrix-free operator (van der Vorst 1992).
+//!
+//! The system is the one whose Jacobi iteration is the EISPH sweep: for every active row
+//! (fluid not at the free surface, wet wall particles)
+//!
+//! ```text
+//! d_i p_i − Σ_j a_ij p̃_j = −B_i,   d_i = max(Σ_j a_ij, A0),
+//! p̃_j = p_j, or p_w + ρ0 g·(x_j − x_w) for a dummy j of an active wall particle w
+//! ```
+//!
+//! and p_i = 0 on the others. Dummies are eliminated (their hydrostatic offsets move to
+//! the right-hand side), which makes the operator non-symmetric: hence BiCGStab, not CG.
+//! Negative pressures are clamped after the solve. Dot products are exact
+//! ([`exact_dot`]), so the iteration, and the result, are the same on any decomposition.
+
+use crate::neighbours::BlockNeighbours;
+use crate::particles::Kind;
+use crate::solver::{Exchange, Field, Solver, SolverError};
+use crate::vector::Vector;
+use rayon::prelude::*;
+
+/// Per-step scratch of the solve, sized to the stored particles and reused.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Krylov {
+    active: Vec<f64>,
+    offset: Vec<f64>,
+    diag: Vec<f64>,
+    rhs: Vec<f64>,
+    x: Vec<f64>,
+    r: Vec<f64>,
+    r_hat: Vec<f64>,
+    p: Vec<f64>,
+    v: Vec<f64>,
+    s: Vec<f64>,
+    t: Vec<f64>,
+    p_hat: Vec<f64>,
+    s_hat: Vec<f64>,
+    /// a_ij of every listed pair, per block, fixed during a step.
+    a: Vec<Vec<f64>>,
+}
+
+/// How a solve went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolveReport {
+    pub iterations: usize,
+    /// ‖b − A p‖ / ‖b‖ at the end.
+    pub residual: f64,
+}
+
+/// Σ_k x_k y_k over the owned entries of all subdomains, exact up to 2^−62 of the largest
+/// term: each term is scaled to a common fixed point and summed as an integer, which no
+/// summation order changes.
+pub fn exact_dot<const D: usize>(ex: &mut dyn Exchange<D>, x: &[f64], y: &[f64]) -> Result<f64, String> {
+    let mut largest = [x.iter().zip(y).map(|(a, b)| (a * b).abs()).fold(0.0, f64::max)];
+    ex.max(&mut largest)?;
+    let m = largest[0];
+    if m == 0.0 || !m.is_finite() {
+        return Ok(if m == 0.0 { 0.0 } else { f64::NAN });
+    }
+    // 2^(62 − e): every term below 2^63 in magnitude converts exactly to i64 (a hardware
+    // conversion, unlike i128), keeping 2^−62 of the largest term; the sum is an i128
+    // the binary exponent, exact (m ≥ 2^e, m < 2^(e+1)); subnormals count as 2^−1023
+    let e = ((m.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    let shift = 62 - e;
+    let scale = ldexp(1.0, shift);
+    let fixed = |v: f64| if shift.abs() < 1000 { v * scale } else { ldexp(v, shift) };
+    let mut total = [x.iter().zip(y).map(|(a, b)| fixed(a * b) as i64 as i128).sum::<i128>()];
+    ex.sum_i128(&mut total)?;
+    Ok(ldexp(total[0] as f64, -shift))
+}
+
+/// v · 2^k without overflow in the factor.
+fn ldexp(mut v: f64, mut k: i32) -> f64 {
+    while k > 1000 {
+        v *= 2f64.powi(1000);
+        k -= 1000;
+    }
+    while k < -1000 {
+        v *= 2f64.powi(-1000);
+        k += 1000;
+    }
+    v * 2f64.powi(k)
+}
+
+impl<const D: usize> Solver<D> {
+    /// Solves for the pressure of this step; on entry `p` holds the first Jacobi sweep
+    /// (the initial guess) and `source` holds B.
+    pub(crate) fn isph_solve(
+        &mut self,
+        ex: &mut dyn Exchange<D>,
+        g: Vector<D>,
+        tolerance: f64,
+        max_iterations: usize,
+    ) -> Result<SolveReport, SolverError> {
+        let err = |step: u64| move |message: String| SolverError::Exchange { step, message };
+        let step = self.steps;
+        self.isph_setup(ex, g).map_err(err(step))?;
+        let n = self.sub.n_owned();
+        let k = &mut self.krylov;
+        // x0 = the Jacobi sweep, zero outside the active rows
+        let ps = &self.sub.particles;
+        for i in 0..ps.len() {
+            k.x[i] = if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy { ps.p[i] } else { 0.0 };
+        }
+        self.apply(ex, Slot::X, Slot::V).map_err(err(step))?;
+        let k = &mut self.krylov;
+        for i in 0..n {
+            k.r[i] = k.rhs[i] - k.v[i];
+            k.r_hat[i] = k.r[i];
+            k.p[i] = 0.0;
+            k.v[i] = 0.0;
+        }
+        let norm_b = exact_dot(ex, &k.rhs[..n], &k.rhs[..n]).map_err(err(step))?.sqrt();
+        let mut report = SolveReport { iterations: 0, residual: 0.0 };
+        if norm_b == 0.0 {
+            return self.isph_finish(ex, g, report);
+        }
+        let (mut rho_old, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        let mut residual = exact_dot(ex, &k.r[..n], &k.r[..n]).map_err(err(step))?.sqrt() / norm_b;
+        while residual > tolerance && report.iterations < max_iterations {
+            report.iterations += 1;
+            let k = &mut self.krylov;
+            let rho = exact_dot(ex, &k.r_hat[..n], &k.r[..n]).map_err(err(step))?;
+            if rho == 0.0 || !rho.is_finite() {
+                break;
+            }
+            let beta = (rho / rho_old) * (alpha / omega);
+            for i in 0..n {
+                k.p[i] = k.r[i] + beta * (k.p[i] - omega * k.v[i]);
+                k.p_hat[i] = k.p[i] / k.diag[i];
+            }
+            self.apply(ex, Slot::PHat, Slot::V).map_err(err(step))?;
+            let k = &mut self.krylov;
+            let rv = exact_dot(ex, &k.r_hat[..n], &k.v[..n]).map_err(err(step))?;
+            if rv == 0.0 || !rv.is_finite() {
+                break;
+            }
+            alpha = rho / rv;
+            for i in 0..n {
+                k.s[i] = k.r[i] - alpha * k.v[i];
+                k.s_hat[i] = k.s[i] / k.diag[i];
+            }
+            let norm_s = exact_dot(ex, &k.s[..n], &k.s[..n]).map_err(err(step))?.sqrt() / norm_b;
+            if norm_s <= tolerance {
+                for i in 0..n {
+                    k.x[i] += alpha * k.p_hat[i];
+                }
+                residual = norm_s;
+                break;
+            }
+            self.apply(ex, Slot::SHat, Slot::T).map_err(err(step))?;
+            let k = &mut self.krylov;
+            let ts = exact_dot(ex, &k.t[..n], &k.s[..n]).map_err(err(step))?;
+            let tt = exact_dot(ex, &k.t[..n], &k.t[..n]).map_err(err(step))?;
+            omega = if tt > 0.0 { ts / tt } else { 0.0 };
+            for i in 0..n {
+                k.x[i] += alpha * k.p_hat[i] + omega * k.s_hat[i];
+                k.r[i] = k.s[i] - omega * k.t[i];
+            }
+            residual = exact_dot(ex, &k.r[..n], &k.r[..n]).map_err(err(step))?.sqrt() / norm_b;
+            if omega == 0.0 {
+                break;
+            }
+            rho_old = rho;
+        }
+        report.residual = residual;
+        self.isph_finish(ex, g, report)
+    }
+
+    /// Active rows, diagonal, right-hand side and the cached a_ij of this step.
+    fn isph_setup(&mut self, ex: &mut dyn Exchange<D>, g: Vector<D>) -> Result<(), String> {
+        let c = self.consts;
+        let nt = self.sub.particles.len();
+        let n = self.sub.n_owned();
+        let k = &mut self.krylov;
+        for v in [
+            &mut k.active,
+            &mut k.offset,
+            &mut k.diag,
+            &mut k.rhs,
+            &mut k.x,
+            &mut k.r,
+            &mut k.r_hat,
+            &mut k.p,
+            &mut k.v,
+            &mut k.s,
+            &mut k.t,
+            &mut k.p_hat,
+            &mut k.s_hat,
+        ] {
+            v.clear();
+            v.resize(nt, 0.0);
+        }
+        let ps = &self.sub.particles;
+        let parent = self.sub.parent_index();
+        let wet = |b: &BlockNeighbours, li: usize, i: usize| {
+            ps.kind[i] == Kind::Fluid || b.of(li).iter().any(|&j| ps.kind[j as usize] == Kind::Fluid)
+        };
+        // active rows of owned fluid and wall particles
+        for b in self.sub.blocks() {
+            for (li, i) in b.range().enumerate() {
+                let active = match ps.kind[i] {
+                    Kind::Fluid => !c.free_surface(ps.rho[i]),
+                    Kind::Wall => wet(b, li, i),
+                    Kind::Dummy => false,
+                };
+                k.active[i] = f64::from(u8::from(active));
+            }
+        }
+        // owned dummies follow their wall particle (owned or in the halo: exchanged below)
+        let (owned_active, halo_active) = k.active.split_at_mut(n);
+        ex.exchange_f64(Field::Pressure, &owned_active[self.sub.n_interior()..], halo_active)?;
+        for i in 0..n {
+            if ps.kind[i] == Kind::Dummy {
+                let w = parent[i] as usize;
+                k.active[i] = k.active[w];
+                k.offset[i] = c.rho0 * g.dot(ps.pos[i] - ps.pos[w]);
+            }
+        }
+        let (owned_active, halo_active) = k.active.split_at_mut(n);
+        ex.exchange_f64(Field::Pressure, &owned_active[self.sub.n_interior()..], halo_active)?;
+        let (owned_offset, halo_offset) = k.offset.split_at_mut(n);
+        ex.exchange_f64(Field::Pressure, &owned_offset[self.sub.n_interior()..], halo_offset)?;
+        // a_ij per pair, diagonal and right-hand side
+        let blocks = self.sub.blocks();
+        k.a.resize_with(blocks.len(), Vec::new);
+        let kernel = c.kernel;
+        let fill = |(cache, b): (&mut Vec<f64>, &BlockNeighbours)| {
+            cache.clear();
+            for (li, i) in b.range().enumerate() {
+                for &j in b.of(li) {
+                    let r2 = (ps.pos[i] - ps.pos[j as usize]).norm2();
+                    cache.push(c.laplacian_weight(r2, kernel.f(r2.sqrt())));
+                }
+            }
+        };
+        match &self.pool {
+            Some(pool) => pool.install(|| k.a.par_iter_mut().zip(blocks).for_each(fill)),
+            None => k.a.par_iter_mut().zip(blocks).for_each(fill),
+        }
+        let source = &self.scratch.source;
+        for (b, cache) in blocks.iter().zip(&k.a) {
+            let mut at = 0;
+            for (li, i) in b.range().enumerate() {
+                let (mut sum_a, mut shift) = (0.0, 0.0);
+                for &j in b.of(li) {
+                    let j = j as usize;
+                    let a = cache[at];
+                    at += 1;
+                    sum_a += a;
+                    if ps.kind[j] == Kind::Dummy && k.active[j] > 0.0 {
+                        shift += a * k.offset[j];
+                    }
+                }
+                if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy {
+                    k.diag[i] = sum_a.max(c.a0);
+                    k.rhs[i] = -source[i] + shift;
+                } else {
+                    k.diag[i] = 1.0;
+                    k.rhs[i] = 0.0;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `out` = A `input` over the owned rows (after filling the dummies and the halo of
+    /// `input`).
+    fn apply(&mut self, ex: &mut dyn Exchange<D>, input: Slot, out: Slot) -> Result<(), String> {
+        let n = self.sub.n_owned();
+        let n_interior = self.sub.n_interior();
+        let parent = self.sub.parent_index();
+        let ps = &self.sub.particles;
+        let k = &mut self.krylov;
+        let mut x = std::mem::take(k.vector(input));
+        for i in 0..n {
+            if ps.kind[i] == Kind::Dummy {
+                x[i] = if k.active[i] > 0.0 { x[parent[i] as usize] } else { 0.0 };
+            }
+        }
+        let (owned, halo) = x.split_at_mut(n);
+        let result = ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo);
+        let mut y = std::mem::take(k.vector(out));
+        // one output slice per block (blocks cover the owned particles in order)
+        let mut rows = Vec::with_capacity(self.sub.blocks().len());
+        let mut rest = &mut y[..n];
+        for b in self.sub.blocks() {
+            let (head, tail) = rest.split_at_mut(b.range().len());
+            rows.push(head);
+            rest = tail;
+        }
+        let (active, diag, kind, xs) = (&k.active, &k.diag, &ps.kind, &x);
+        let row = |((b, cache), out): ((&BlockNeighbours, &Vec<f64>), &mut [f64])| {
+            let mut at = 0;
+            for (li, i) in b.range().enumerate() {
+                let list = b.of(li);
+                out[li] = match kind[i] {
+                    Kind::Dummy => 0.0,
+                    _ if active[i] > 0.0 => {
+                        let mut sum = 0.0;
+                        for (&j, &a) in list.iter().zip(&cache[at..at + list.len()]) {
+                            sum += a * xs[j as usize];
+                        }
+                        diag[i] * xs[i] - sum
+                    }
+                    _ => xs[i],
+                };
+                at += list.len();
+            }
+        };
+        let blocks = self.sub.blocks();
+        match &self.pool {
+            _ if blocks.len() < 2 || !self.sub.parallel() => blocks.iter().zip(&k.a).zip(rows).for_each(row),
+            Some(pool) => pool.install(|| blocks.par_iter().zip(&k.a).zip(rows).for_each(row)),
+            None => blocks.par_iter().zip(&k.a).zip(rows).for_each(row),
+        }
+        *k.vector(input) = x;
+        *k.vector(out) = y;
+        result
+    }
+
+    /// p from the solution: clamped on active rows, zero elsewhere, dummies from their wall
+    /// particle; then the halo's p.
+    fn isph_finish(
+        &mut self,
+        ex: &mut dyn Exchange<D>,
+        _g: Vector<D>,
+        report: SolveReport,
+    ) -> Result<SolveReport, SolverError> {
+        let n = self.sub.n_owned();
+        let n_interior = self.sub.n_interior();
+        let c = self.consts;
+        let parent: Vec<u32> = self.sub.parent_index().to_vec();
+        let ps = &mut self.sub.particles;
+        let k = &self.krylov;
+        let clamp = |p: f64| if c.allow_negative_pressure { p } else { p.max(0.0) };
+        for i in 0..n {
+            if ps.kind[i] != Kind::Dummy {
+                ps.p[i] = if k.active[i] > 0.0 { clamp(k.x[i]) } else { 0.0 };
+            }
+        }
+        for i in 0..n {
+            if ps.kind[i] == Kind::Dummy {
+                let w = parent[i] as usize;
+                ps.p[i] = if k.active[i] > 0.0 { clamp(k.x[w] + k.offset[i]) } else { 0.0 };
+            }
+        }
+        let (owned, halo) = ps.p.split_at_mut(n);
+        ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo)
+            .map_err(|message| SolverError::Exchange { step: self.steps, message })?;
+        Ok(report)
+    }
+}
+
+/// The Krylov vectors that [`Solver::apply`] reads and writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Slot {
+    X,
+    V,
+    T,
+    PHat,
+    SHat,
+}
+
+impl Krylov {
+    fn vector(&mut self, v: Slot) -> &mut Vec<f64> {
+        match v {
+            Slot::X => &mut self.x,
+            Slot::V => &mut self.v,
+            Slot::T => &mut self.t,
+            Slot::PHat => &mut self.p_hat,
+            Slot::SHat => &mut self.s_hat,
+        }
+    }
+}
