@@ -4,6 +4,7 @@ use crate::run::Counts;
 use crate::scene::{Scene, TimeStep};
 use crate::setup::{self, SetupError};
 use eisph_physics::lattice::transverse_stability;
+use eisph_physics::solver::PressureModel;
 use eisph_physics::{Particles, Vector};
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -132,11 +133,24 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
         }
     }
     let p = &scene.pressure;
-    let _ = writeln!(
-        r,
-        "pressure     {:?}, K = {} sweep(s), α = {:.1e}, β = {}, lattice normalisation {}, ghost free surface {}",
-        p.solver, p.sweeps, p.alpha, p.beta, p.lattice_normalisation, p.ghost_surface
-    );
+    let _ = match params.pressure {
+        PressureModel::Eisph => writeln!(
+            r,
+            "pressure     EISPH, K = {} sweep(s), α = {:.1e}, β = {}, lattice normalisation {}, ghost free surface {}",
+            p.sweeps, p.alpha, p.beta, p.lattice_normalisation, p.ghost_surface
+        ),
+        PressureModel::Isph { tolerance, max_iterations } => writeln!(
+            r,
+            "pressure     ISPH (BiCGStab to ‖r‖/‖b‖ ≤ {tolerance:.0e}, ≤ {max_iterations} iterations), α = {:.1e}, β = {}",
+            p.alpha, p.beta
+        ),
+        PressureModel::Wcsph { sound_speed, delta, artificial_viscosity, acoustic_cfl, .. } => writeln!(
+            r,
+            "pressure     WCSPH (Tait γ = 7, c0 = {sound_speed:.2} m/s, δ = {delta}, α_av = {artificial_viscosity}): \
+             Δt ≤ {acoustic_cfl} h/c0 = {:.3e} s",
+            acoustic_cfl * params.h() / sound_speed
+        ),
+    };
     let outputs = (end / scene.simulation.output_interval_s).floor() as usize + 1;
     let _ = writeln!(
         r,

@@ -12,3 +12,5 @@ pub mod reference;
 pub mod run;
 pub mod scene;
 pub mod setup;
+pub mod stress;
+pub mod study;

@@ -1,4 +1,5 @@
-//! The `eisph` command line: `run` a scene, or `check` it without running.
+//! The `eisph` command line: `run` a scene, `check` it without running, `study` run time
+//! against error over variants of it, `stress` it to find where it breaks.
 
 use clap::{Parser, Subcommand};
 use eisph::check;
@@ -49,6 +50,74 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run a grid of scene variants and write study.csv and pareto.png (error against run time).
+    Study {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Keys and values to combine, e.g. `dx=0.05,0.025,pressure=eisph,isph,wcsph`
+        /// (keys: dx, h_over_dx, pressure, sweeps, alpha, beta, tolerance, dt, cfl, end_time).
+        #[arg(long, required = true)]
+        vary: Vec<String>,
+        /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)) or front (front gauge against its reference).
+        #[arg(long, default_value = "auto")]
+        error: String,
+        /// Output folder (default: out/<scene name>-study).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No per-variant progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Stability stress runs: α and K sweeps, fixed-Δt bisection, long still-water drift.
+    ///
+    /// Each variant (every --alpha × every --sweeps value; with --dt-search a bisection of fixed
+    /// Δt for each) runs on one subdomain with checks after every step: `finite` (x, u, p, ρ),
+    /// `speed` (|u| ≤ 10 √(2 g H), H the fluid height), `wall` (no fluid centre more than dx/2
+    /// behind a tank face or inside an obstacle), `domain` (no fluid outside the domain box) and,
+    /// with --max-ke, `ke` (KE/(M g H) after settling).
+    /// The first failing check stops the run and names the particle, its position, the step
+    /// and the time. Each run prints one line: KE/(M g H) at the end and its maximum after
+    /// settling, the energy change ΔE/(M g H), for still water the pressure noise (std of
+    /// p − ρ0 g (H − z) deeper than 3 dx, in Pa and % of ρ0 g H), particles through walls and
+    /// lost. A Δt search reports the largest stable Δt and C = Δt √(2 g H)/dx. Rows go to
+    /// stress.csv (and dt_search.csv) in --out; unstable variants are results, not errors.
+    Stress {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Run this many steps instead of to the end time.
+        #[arg(long, conflicts_with = "end_time")]
+        steps: Option<u64>,
+        /// Run to this simulated time [s] instead of the scene's end time.
+        #[arg(long)]
+        end_time: Option<f64>,
+        /// Take figures from this time on [s] (default: the scene's gravity ramp).
+        #[arg(long)]
+        settle_time: Option<f64>,
+        /// Also fail a run whose KE/(M g H) exceeds this after settling (check `ke`).
+        #[arg(long)]
+        max_ke: Option<f64>,
+        /// α values, e.g. 0,2e-5,1e-3,0.1 (default: the scene's).
+        #[arg(long, value_delimiter = ',')]
+        alpha: Vec<f64>,
+        /// Sweeps per step K, e.g. 1,2,4,8 (default: the scene's).
+        #[arg(long, value_delimiter = ',')]
+        sweeps: Vec<usize>,
+        /// Bisect fixed Δt [s] between LO and HI, e.g. 1e-4,2e-3.
+        #[arg(long, value_delimiter = ',', value_name = "LO,HI")]
+        dt_search: Option<Vec<f64>>,
+        /// Bisection steps of --dt-search.
+        #[arg(long, default_value_t = 6)]
+        bisections: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Output folder (default: out/<scene name>-stress).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print particle counts, memory estimate, Δt and step count, then exit.
     Check {
         /// Scene file (TOML).
@@ -68,6 +137,11 @@ fn main() -> ExitCode {
             let bad_input = e.downcast_ref::<eisph::scene::SceneError>().is_some()
                 || e.downcast_ref::<eisph::setup::SetupError>().is_some()
                 || e.downcast_ref::<check::CheckError>().is_some()
+                || matches!(
+                    e.downcast_ref::<eisph::study::StudyError>(),
+                    Some(eisph::study::StudyError::Vary(_) | eisph::study::StudyError::Scene(_))
+                )
+                || e.downcast_ref::<eisph::stress::StressError>().is_some_and(|e| e.bad_input())
                 || matches!(
                     e.downcast_ref::<RunError>(),
                     Some(RunError::Setup(_) | RunError::Options(_) | RunError::Decomposition(_))
@@ -147,6 +221,66 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 println!("message wait hidden behind interior tasks: {:.0} %", 100.0 * o.hidden_share());
             }
             println!("output in {}", out.display());
+            Ok(())
+        }
+        Command::Study { scene, vary, error, out, threads, quiet } => {
+            let metric: eisph::study::Metric =
+                error.parse().map_err(|m: String| check::CheckError::new("--error", m))?;
+            if threads == Some(0) {
+                return Err(check::CheckError::new("--threads", "must be at least 1").into());
+            }
+            let out = out.unwrap_or_else(|| eisph::study::default_out(&scene));
+            let outcomes = eisph::study::study(&scene, &vary, metric, &out, threads, !quiet)?;
+            for o in &outcomes {
+                let label: Vec<String> = o.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+                println!(
+                    "{:40} {:>11} error {:.4e}  {:8.2} s  {:.3} µs/particle/step{}",
+                    label.join(" "),
+                    o.metric,
+                    o.error,
+                    o.wall_s,
+                    o.us_per_particle_step,
+                    if o.failure.is_empty() { String::new() } else { format!("  FAILED: {}", o.failure) }
+                );
+            }
+            println!("study.csv and pareto.png in {}", out.display());
+            Ok(())
+        }
+        Command::Stress {
+            scene,
+            steps,
+            end_time,
+            settle_time,
+            max_ke,
+            alpha,
+            sweeps,
+            dt_search,
+            bisections,
+            threads,
+            out,
+        } => {
+            let scene = Scene::load(&scene)?;
+            let out = out.unwrap_or_else(|| eisph::stress::default_out(&scene));
+            let length = match steps {
+                Some(n) => eisph::stress::Length::Steps(n),
+                None => eisph::stress::Length::Until(end_time.unwrap_or(scene.simulation.end_time_s)),
+            };
+            let opts = eisph::stress::StressOptions {
+                length,
+                settle_time,
+                max_ke,
+                alphas: alpha,
+                sweeps,
+                dt_search: dt_search.as_deref().map(eisph::stress::bracket).transpose()?,
+                bisections,
+                threads,
+                out: Some(out.clone()),
+            };
+            let report = eisph::stress::stress(&scene, &opts, |r| println!("{r}"))?;
+            for s in &report.searches {
+                println!("{s}");
+            }
+            println!("stress.csv in {}", out.display());
             Ok(())
         }
         Command::Check { scene } => {

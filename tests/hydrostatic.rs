@@ -72,8 +72,9 @@ fn report(name: &str, dx: f64, o: &Outcome) {
 
 #[test]
 fn hydrostatic_2d_two_resolutions() {
-    let coarse = settle::<2>("hydrostatic_2d", 0.05, 6.25e-4, 6.25, 0.9, &[2.0, 1.0]);
-    let fine = settle::<2>("hydrostatic_2d", 0.025, 3.125e-4, 3.125, 0.9, &[2.0, 1.0]);
+    // C = Δt √(2gH)/dx = 0.026 (see cases/hydrostatic_2d.toml)
+    let coarse = settle::<2>("hydrostatic_2d", 0.05, 3.125e-4, 3.125, 0.9, &[2.0, 1.0]);
+    let fine = settle::<2>("hydrostatic_2d", 0.025, 1.5625e-4, 1.5625, 0.9, &[2.0, 1.0]);
     assert!(coarse.steps >= 10_000 && fine.steps >= 10_000);
     for o in [&coarse, &fine] {
         assert!(o.error <= 0.02, "L2 error {:.4} above 2 %", o.error);
@@ -84,11 +85,11 @@ fn hydrostatic_2d_two_resolutions() {
 
 #[test]
 fn hydrostatic_3d_two_resolutions() {
-    // The fine run stops 0.6 s after the ramp (5 000 steps) to keep the suite short; the
-    // coarse one holds still water for 10 000 steps.
-    let coarse = settle::<3>("hydrostatic_3d", 0.05, 6.25e-4, 6.25, 1.0, &[0.5, 0.5, 1.1]);
-    let fine = settle::<3>("hydrostatic_3d", 0.025, 3.125e-4, 1.5625, 1.0, &[0.5, 0.5, 1.1]);
-    assert!(coarse.steps >= 10_000 && fine.steps >= 5_000);
+    // C = 0.028. The fine run stops 0.5 s after the ramp (9 600 steps) to keep the suite
+    // short; the coarse one holds still water for 10 000 steps.
+    let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.5, 0.5, 1.1]);
+    let fine = settle::<3>("hydrostatic_3d", 0.025, 1.5625e-4, 1.5, 1.0, &[0.5, 0.5, 1.1]);
+    assert!(coarse.steps >= 10_000 && fine.steps >= 9_600);
     for o in [&coarse, &fine] {
         assert!(o.error <= 0.02, "L2 error {:.4} above 2 %", o.error);
         assert!(o.worst_level_offset_dx <= 1.0, "free surface moved {:.2} dx", o.worst_level_offset_dx);
