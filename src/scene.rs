@@ -373,14 +373,18 @@ fn invalid(key: impl Into<String>, message: impl Into<String>) -> Invalid {
 impl Scene {
     /// Reads, parses and validates a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+        Self::parse(&Self::read(path)?, path)
+    }
+
+    /// The text of a scene file, or an error naming it.
+    pub fn read(path: &Path) -> Result<String, SceneError> {
+        std::fs::read_to_string(path).map_err(|e| SceneError {
             file: path.to_path_buf(),
             line: 0,
             column: 0,
             key: String::new(),
             message: format!("cannot read the scene: {e}"),
-        })?;
-        Self::parse(&text, path)
+        })
     }
 
     /// Parses and validates scene text; `path` names it in errors.

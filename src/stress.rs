@@ -860,21 +860,11 @@ impl Meter {
     /// Standard deviation of p − ρ0 g (H_s − z) over fluid deeper than 3 dx.
     fn sample_noise<const D: usize>(&mut self, ps: &Particles<D>) {
         let Some(surface) = self.surface else { return };
-        let (mut n, mut sum, mut sum2) = (0usize, 0.0, 0.0);
-        for i in 0..ps.len() {
-            let depth = surface - ps.pos[i].z();
-            if ps.kind[i] == Kind::Fluid && depth > NOISE_MIN_DEPTH_DX * self.dx {
-                let r = ps.p[i] - self.rho0 * self.g * depth;
-                n += 1;
-                sum += r;
-                sum2 += r * r;
-            }
-        }
-        if n == 0 {
+        let e = crate::study::hydrostatic_error(ps, self.rho0, self.g, surface, NOISE_MIN_DEPTH_DX * self.dx);
+        if e.particles == 0 {
             return;
         }
-        let mean = sum / n as f64;
-        let pa = (sum2 / n as f64 - mean * mean).max(0.0).sqrt();
+        let (pa, n) = (e.noise, e.particles);
         let relative = pa / (self.rho0 * self.g * surface.max(self.dx));
         let max_relative = self.noise.map_or(relative, |o| o.max_relative.max(relative));
         self.noise = Some(Noise { pa, relative, max_relative, particles: n });

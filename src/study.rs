@@ -230,15 +230,7 @@ pub fn study(
     threads: Option<usize>,
     progress: bool,
 ) -> Result<Vec<Outcome>, StudyError> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        StudyError::Scene(SceneError {
-            file: path.to_path_buf(),
-            line: 0,
-            column: 0,
-            key: String::new(),
-            message: format!("cannot read the scene: {e}"),
-        })
-    })?;
+    let text = Scene::read(path)?;
     let axes = parse_vary(vary)?;
     let combos = product(&axes);
     // every variant is checked before any runs

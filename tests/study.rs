@@ -10,6 +10,17 @@ fn eisph(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_eisph")).args(args).current_dir(common::root()).output().expect("eisph runs")
 }
 
+/// Runs `eisph study CASE --vary VARY` into a fresh folder named after `tag`; returns the
+/// folder (removed by the caller) after checking the command succeeded.
+fn study(case: &str, vary: &str, tag: &str) -> std::path::PathBuf {
+    let out = std::env::temp_dir().join(format!("eisph-study-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = eisph(&["study", case, "--vary", vary, "--out", out.to_str().expect("utf-8"), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    out
+}
+
 /// Rows of study.csv as header → value maps.
 fn read_csv(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String>> {
     let text = std::fs::read_to_string(path).expect("study.csv");
@@ -31,19 +42,7 @@ fn number(row: &std::collections::HashMap<String, String>, key: &str) -> f64 {
 /// 0.2 h/c0, just above it here).
 #[test]
 fn hydrostatic_study_writes_csv_and_plot() {
-    let out = std::env::temp_dir().join(format!("eisph-study-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let o = eisph(&[
-        "study",
-        "cases/hydrostatic_2d.toml",
-        "--vary",
-        "dx=0.1,0.05,pressure=eisph,isph,wcsph,end_time=1.5",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let out = study("cases/hydrostatic_2d.toml", "dx=0.1,0.05,pressure=eisph,isph,wcsph,end_time=1.5", "hydro");
     let rows = read_csv(&out.join("study.csv"));
     assert_eq!(rows.len(), 6);
     assert!(std::fs::metadata(out.join("pareto.png")).expect("pareto.png").len() > 10_000);
@@ -93,19 +92,7 @@ fn bad_vary_exits_2_before_running() {
 /// delay), raw mean |ΔZ| ≤ 0.3 as tests/dam_break.rs asks of EISPH.
 #[test]
 fn reference_solvers_follow_martin_moyce() {
-    let out = std::env::temp_dir().join(format!("eisph-study-db-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let o = eisph(&[
-        "study",
-        "cases/dam_break_2d.toml",
-        "--vary",
-        "dx=0.0073,pressure=isph,wcsph",
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let out = study("cases/dam_break_2d.toml", "dx=0.0073,pressure=isph,wcsph", "db");
     let rows = read_csv(&out.join("study.csv"));
     assert_eq!(rows.len(), 2);
     for r in &rows {

@@ -332,8 +332,7 @@ impl<const D: usize> Solver<D> {
         let n = self.sub.n_owned();
         let n_interior = self.sub.n_interior();
         let c = self.consts;
-        let parent: Vec<u32> = self.sub.parent_index().to_vec();
-        let ps = &mut self.sub.particles;
+        let (_, parent, ps) = self.sub.stage_view_mut();
         let k = &self.krylov;
         let clamp = |p: f64| if c.allow_negative_pressure { p } else { p.max(0.0) };
         for i in 0..n {

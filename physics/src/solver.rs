@@ -284,6 +284,52 @@ pub struct StepStats {
     pub particles: usize,
 }
 
+/// The figures of the fluid particles a step has advanced, and the first that went
+/// non-finite.
+struct Tally {
+    stats: StepStats,
+    bad: Option<usize>,
+}
+
+impl Tally {
+    fn new(dt: f64) -> Self {
+        Self { stats: StepStats { dt, ..Default::default() }, bad: None }
+    }
+
+    /// Fluid particle `i` now moves at `u` after accelerating at `a`.
+    fn add(&mut self, i: usize, u2: f64, a2: f64, finite: bool, mass: f64) {
+        if !(finite && u2.is_finite() && a2.is_finite()) && self.bad.is_none() {
+            self.bad = Some(i);
+        }
+        self.stats.max_speed = self.stats.max_speed.max(u2);
+        self.stats.max_accel = self.stats.max_accel.max(a2);
+        self.stats.kinetic_energy += 0.5 * mass * u2;
+    }
+
+    /// The step's figures, or the diagnosis of the first non-finite particle (`what`).
+    fn finish<const D: usize>(
+        self,
+        ps: &Particles<D>,
+        step: u64,
+        time: f64,
+        what: &str,
+    ) -> Result<StepStats, SolverError> {
+        if let Some(i) = self.bad {
+            return Err(SolverError::Unstable {
+                step,
+                time,
+                what: what.into(),
+                id: ps.id[i],
+                pos: ps.pos[i].0.to_vec(),
+            });
+        }
+        let mut stats = self.stats;
+        stats.max_speed = stats.max_speed.sqrt();
+        stats.max_accel = stats.max_accel.sqrt();
+        Ok(stats)
+    }
+}
+
 /// Per-step scratch arrays, owned by the solver and reused every step.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Scratch<const D: usize> {
@@ -715,8 +761,7 @@ impl<const D: usize> Solver<D> {
         let n = self.sub.n_owned();
         let ps = &mut self.sub.particles;
         let (vs, acc) = (&self.scratch.vel_star, &self.scratch.acc);
-        let mut stats = StepStats { dt, ..Default::default() };
-        let mut bad = None;
+        let mut tally = Tally::new(dt);
         for i in 0..n {
             if ps.kind[i] != Kind::Fluid {
                 continue;
@@ -725,26 +770,9 @@ impl<const D: usize> Solver<D> {
             let a = (u - ps.vel[i]) * (1.0 / dt);
             ps.vel[i] = u;
             ps.pos[i] += u * dt;
-            let (s2, a2) = (u.norm2(), a.norm2());
-            if !(s2.is_finite() && a2.is_finite()) && bad.is_none() {
-                bad = Some(i);
-            }
-            stats.max_speed = stats.max_speed.max(s2);
-            stats.max_accel = stats.max_accel.max(a2);
-            stats.kinetic_energy += 0.5 * c.mass * s2;
+            tally.add(i, u.norm2(), a.norm2(), true, c.mass);
         }
-        if let Some(i) = bad {
-            return Err(SolverError::Unstable {
-                step: self.steps,
-                time: self.time,
-                what: "non-finite velocity".into(),
-                id: ps.id[i],
-                pos: ps.pos[i].0.to_vec(),
-            });
-        }
-        stats.max_speed = stats.max_speed.sqrt();
-        stats.max_accel = stats.max_accel.sqrt();
-        Ok(stats)
+        tally.finish(ps, self.steps, self.time, "non-finite velocity")
     }
 
     /// WCSPH dummies: p_d = p_w + ρ0 g·(x_d − x_w) of their wall particle (0 for a dry
@@ -847,8 +875,7 @@ impl<const D: usize> Solver<D> {
         self.wcsph_rates(w, g)?;
         let ps = &mut self.sub.particles;
         let s = &self.scratch;
-        let mut stats = StepStats { dt, ..Default::default() };
-        let mut bad = None;
+        let mut tally = Tally::new(dt);
         for i in 0..n {
             match ps.kind[i] {
                 Kind::Dummy => {}
@@ -862,29 +889,11 @@ impl<const D: usize> Solver<D> {
                     ps.pos[i] = s.x0[i] + (s.u0[i] + u) * half;
                     ps.rho[i] = s.rho0[i] + dt * s.source[i];
                     ps.p[i] = c.clamp(w.pressure(&c, ps.rho[i]));
-                    let a2 = s.acc[i].norm2();
-                    let s2 = u.norm2();
-                    if !(s2.is_finite() && a2.is_finite() && ps.rho[i].is_finite()) && bad.is_none() {
-                        bad = Some(i);
-                    }
-                    stats.max_speed = stats.max_speed.max(s2);
-                    stats.max_accel = stats.max_accel.max(a2);
-                    stats.kinetic_energy += 0.5 * c.mass * s2;
+                    tally.add(i, u.norm2(), s.acc[i].norm2(), ps.rho[i].is_finite(), c.mass);
                 }
             }
         }
-        if let Some(i) = bad {
-            return Err(SolverError::Unstable {
-                step: self.steps,
-                time: self.time,
-                what: "non-finite velocity or density".into(),
-                id: ps.id[i],
-                pos: ps.pos[i].0.to_vec(),
-            });
-        }
-        stats.max_speed = stats.max_speed.sqrt();
-        stats.max_accel = stats.max_accel.sqrt();
-        Ok(stats)
+        tally.finish(ps, self.steps, self.time, "non-finite velocity or density")
     }
 
     /// WCSPH rates of the owned particles from the stored state: acceleration into

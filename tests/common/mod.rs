@@ -32,7 +32,8 @@ pub fn case_with(name: &str, overrides: &[(&str, &str)]) -> Scene {
     Scene::parse(&doc.to_string(), &path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Relative L2 error of pressure against ρ0 g (H − z) over fluid deeper than `min_depth`.
+/// Relative L2 error of pressure against ρ0 g (H − z) over fluid deeper than `min_depth`,
+/// and the number of those particles ([`eisph::study::hydrostatic_error`]).
 pub fn hydrostatic_error<const D: usize>(
     ps: &Particles<D>,
     rho0: f64,
@@ -40,17 +41,8 @@ pub fn hydrostatic_error<const D: usize>(
     surface: f64,
     min_depth: f64,
 ) -> (f64, usize) {
-    let (mut num, mut den, mut n) = (0.0, 0.0, 0);
-    for i in 0..ps.len() {
-        let depth = surface - ps.pos[i].z();
-        if ps.kind[i] == Kind::Fluid && depth > min_depth {
-            let reference = rho0 * g * depth;
-            num += (ps.p[i] - reference).powi(2);
-            den += reference * reference;
-            n += 1;
-        }
-    }
-    ((num / den).sqrt(), n)
+    let e = eisph::study::hydrostatic_error(ps, rho0, g, surface, min_depth);
+    (e.l2, e.particles)
 }
 
 /// Fluid particles that went through a wall of the tank with inner faces `[lo, hi]` (open at
