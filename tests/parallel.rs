@@ -2,8 +2,9 @@
 //!
 //! - a particle crossing a column cut and a y-cut at once lands on the right rank exactly
 //!   once, and every other particle stays where it was;
-//! - in the trace of a 2-rank run, interior tasks of a stage run while that stage's halo
-//!   messages are in flight.
+//! - in the trace of a 2-rank run, every exchanging stage sends after its border blocks,
+//!   with interior tasks of the same stage and step (that these run while the messages
+//!   travel is checked without timing in `physics::solver::tests`).
 //!
 //! (Particle counts are checked every step by the run loop itself; tests/determinism.rs
 //! runs it on 2, 3 and 4 ranks.)
@@ -77,15 +78,21 @@ fn particle_crossing_a_column_and_a_y_cut_lands_once() {
     assert_eq!(total, 4 * 4 * 2 + 1, "particle count conserved");
 }
 
+/// In a real 2-rank run, every stage that exchanges does so in the overlapped form: its
+/// border blocks are finished before the exchange starts and its interior blocks are tasks
+/// of the same stage and step (that they run while the messages travel, whatever the
+/// scheduler does, is `physics::solver::tests`). The share of message wait actually hidden
+/// depends on the machine's load and is printed, not asserted.
 #[test]
-fn interior_tasks_overlap_halo_messages() {
+fn stages_exchange_after_their_border_blocks_with_interior_tasks_pending() {
     let out = std::env::temp_dir().join(format!("eisph-overlap-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let trace = out.join("trace.json");
     let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false")]);
+    let steps = 20;
     let opts = RunOptions {
         out: out.clone(),
-        max_steps: Some(100),
+        max_steps: Some(steps),
         ranks: Some(2),
         threads: Some(1),
         trace: Some(trace.clone()),
@@ -95,42 +102,40 @@ fn interior_tasks_overlap_halo_messages() {
     let events: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).expect("trace")).expect("json");
     let events = events["traceEvents"].as_array().expect("events");
     let of = |cat: &str| -> Vec<&serde_json::Value> { events.iter().filter(|e| e["cat"] == cat).collect() };
-    let (exchanges, interior) = (of("exchange"), of("interior"));
-    let mut checked = 0;
-    let mut overlapped = 0;
-    // An exchange shorter than the longest interior task of its stage may be over before a
-    // worker picks the interior job up (the message was already there): nothing to hide.
-    let longest = |stage: &str| {
-        interior
-            .iter()
-            .filter(|t| t["name"].as_str().unwrap().starts_with(stage))
-            .map(|t| t["dur"].as_f64().unwrap())
-            .fold(0.0, f64::max)
+    let (exchanges, interior, border) = (of("exchange"), of("interior"), of("border"));
+    let same = |t: &serde_json::Value, x: &serde_json::Value, stage: &str| {
+        t["pid"] == x["pid"] && t["args"]["step"] == x["args"]["step"] && t["name"].as_str().unwrap().starts_with(stage)
     };
+    let start = |e: &serde_json::Value| e["ts"].as_f64().unwrap();
+    let end = |e: &serde_json::Value| start(e) + e["dur"].as_f64().unwrap();
+    let mut stages = std::collections::BTreeMap::<(u64, String), usize>::new();
     for x in exchanges.iter().filter(|e| e["name"] != "exchange neighbours") {
         let stage = x["name"].as_str().unwrap().trim_start_matches("exchange ");
-        let (a, b) = (x["ts"].as_f64().unwrap(), x["ts"].as_f64().unwrap() + x["dur"].as_f64().unwrap());
-        if b - a < longest(stage) {
-            continue;
+        let step = x["args"]["step"].as_u64().unwrap();
+        *stages.entry((x["pid"].as_u64().unwrap(), stage.to_string())).or_default() += 1;
+        let mine: Vec<_> = border.iter().filter(|t| same(t, x, stage)).collect();
+        assert!(!mine.is_empty(), "rank {} step {step}: exchange {stage} without border tasks", x["pid"]);
+        for t in mine {
+            assert!(
+                end(t) <= start(x),
+                "rank {} step {step}: {stage} border block still running at its exchange",
+                x["pid"]
+            );
         }
-        checked += 1;
-        let hit = interior.iter().any(|t| {
-            t["pid"] == x["pid"]
-                && t["args"]["step"] == x["args"]["step"]
-                && t["name"].as_str().unwrap().starts_with(stage)
-                && t["ts"].as_f64().unwrap() < b
-                && t["ts"].as_f64().unwrap() + t["dur"].as_f64().unwrap() > a
-        });
-        overlapped += usize::from(hit);
+        assert!(
+            interior.iter().any(|t| same(t, x, stage)),
+            "rank {} step {step}: exchange {stage} without interior tasks of its stage",
+            x["pid"]
+        );
     }
-    let share = summary.parallel.overlap.expect("overlap figures").hidden_share();
-    println!(
-        "{overlapped} of {checked} stage exchanges longer than an interior task overlapped interior tasks; \
-         {:.0} % of all message wait hidden",
-        100.0 * share
-    );
-    assert!(checked > 0, "no exchange long enough to test");
-    assert!(overlapped * 10 >= checked * 9, "interior tasks should run while messages are in flight");
-    assert!(share > 0.2, "hidden share {share:.2}");
+    // ρ and u* after density + predict (one message), p after the first sweep (K = 1)
+    for rank in 0..2u64 {
+        for stage in ["density_predict", "source_sweep"] {
+            let n = stages.get(&(rank, stage.to_string())).copied().unwrap_or(0);
+            assert!(n as u64 >= steps, "rank {rank}: {n} {stage} exchanges in {steps} steps: {stages:?}");
+        }
+    }
+    let overlap = summary.parallel.overlap.expect("overlap figures");
+    println!("stage exchanges {stages:?}; {:.0} % of message wait hidden", 100.0 * overlap.hidden_share());
     std::fs::remove_dir_all(&out).ok();
 }

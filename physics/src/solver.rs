@@ -914,3 +914,99 @@ impl<const D: usize> Solver<D> {
         .map_err(|m| SolverError::Exchange { step: self.steps, message: m })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbours::CellTable;
+    use std::sync::{Condvar, Mutex};
+    use std::time::Duration;
+
+    /// Counts the finished interior tasks and wakes whoever waits for them.
+    #[derive(Default)]
+    struct Counter {
+        interior_done: Mutex<usize>,
+        changed: Condvar,
+        border_after_exchange: Mutex<bool>,
+        exchanging: Mutex<bool>,
+    }
+
+    impl Recorder for Counter {
+        fn task(&self, _: &'static str, group: Group, _: usize, _: usize, _: Instant, _: Instant) {
+            match group {
+                Group::Interior => {
+                    *self.interior_done.lock().unwrap() += 1;
+                    self.changed.notify_all();
+                }
+                Group::Border => {
+                    if *self.exchanging.lock().unwrap() {
+                        *self.border_after_exchange.lock().unwrap() = true;
+                    }
+                }
+            }
+        }
+
+        fn exchange(&self, _: &'static str, _: Instant, _: Instant) {}
+    }
+
+    /// Blocks of two particles each over 8 owned particles in one cell (4 interior, 4 border).
+    fn blocks() -> Vec<BlockNeighbours> {
+        let grid = CellGrid::<1>::from_box(Vector::ZERO, 1.0, [0], [1]);
+        let cell_of = vec![0u32; 8];
+        let mut table = CellTable::default();
+        table.rebuild(1, &cell_of);
+        let pos: Vec<Vector<1>> = (0..8).map(|i| Vector([0.1 * i as f64])).collect();
+        (0..4)
+            .map(|b| {
+                let mut nb = BlockNeighbours::default();
+                nb.rebuild(2 * b..2 * b + 2, &grid, &table, &cell_of, &pos, 1.0, |_| false);
+                nb
+            })
+            .collect()
+    }
+
+    /// The exchange of a stage does not return before every interior task has finished: if
+    /// the runner ran the interior blocks only after the exchange (no overlap), the exchange
+    /// would time out. No timing decides it, only the order of events.
+    fn interior_runs_while_exchange_waits(pool: Option<&ThreadPool>, parallel: bool) {
+        let all = blocks();
+        let blocks = StageBlocks { interior: &all[..2], border: &all[2..], n_interior: 4, n_owned: 8 };
+        let counter = Counter::default();
+        let stage = StageRun { pool, recorder: Some(&counter), parallel };
+        let mut out = vec![f64::NAN; 10];
+        let compute = |b: &BlockNeighbours, o: &mut [f64]| {
+            for (k, v) in b.range().zip(o.iter_mut()) {
+                *v = k as f64;
+            }
+        };
+        let mut fill = |border: &mut [f64], halo: &mut [f64]| -> Result<(), String> {
+            assert_eq!(border, &[4.0, 5.0, 6.0, 7.0], "border blocks are computed before they are sent");
+            *counter.exchanging.lock().unwrap() = true;
+            let mut done = counter.interior_done.lock().unwrap();
+            while *done < 2 {
+                let (d, timeout) = counter.changed.wait_timeout(done, Duration::from_secs(120)).unwrap();
+                if timeout.timed_out() {
+                    return Err("interior tasks did not run while the exchange waited".into());
+                }
+                done = d;
+            }
+            halo.copy_from_slice(&[-1.0, -2.0]);
+            Ok(())
+        };
+        stage.run("test", blocks, out.as_mut_slice(), &compute, Some(&mut fill)).unwrap();
+        assert_eq!(out, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, -1.0, -2.0]);
+        assert!(!*counter.border_after_exchange.lock().unwrap(), "no border task after the exchange began");
+    }
+
+    #[test]
+    fn interior_blocks_overlap_the_exchange_on_a_one_thread_pool() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        interior_runs_while_exchange_waits(Some(&pool), false);
+        interior_runs_while_exchange_waits(Some(&pool), true);
+    }
+
+    #[test]
+    fn interior_blocks_overlap_the_exchange_on_the_global_pool() {
+        interior_runs_while_exchange_waits(None, true);
+    }
+}
