@@ -3,22 +3,29 @@
 //! - a particle crossing a column cut and a y-cut at once lands on the right rank exactly
 //!   once, and every other particle stays where it was;
 //! - in the trace of a 2-rank run, every exchanging stage sends after its border blocks,
-//!   with interior tasks of the same stage and step (that these run while the messages
-//!   travel is checked without timing in `physics::solver::tests`).
+//!   with interior tasks of the same stage and step;
+//! - over a network slower than an interior task (a gate on events, not a delay), every
+//!   stage exchange of a 2-rank run overlaps an interior task of its stage in the recorded
+//!   task times. How much of the wait a real run hides depends on the machine and is
+//!   printed, never asserted.
 //!
 //! (Particle counts are checked every step by the run loop itself; tests/determinism.rs
 //! runs it on 2, 3 and 4 ranks.)
 
 mod common;
 
-use eisph::parallel::{Decomposed, layout};
+use eisph::parallel::{Decomposed, Split, decompose, layout, owned_part};
 use eisph::run::{RunOptions, run};
+use eisph::setup;
 use eisph_decomposition::SliceGrid;
 use eisph_physics::neighbours::CellGrid;
-use eisph_physics::solver::Exchange;
+use eisph_physics::solver::{Exchange, Field, Group, Recorder};
 use eisph_physics::subdomain::Subdomain;
-use eisph_physics::{Kind, Particle, Particles, Vector};
-use eisph_runtime::{Comm, run_ranks};
+use eisph_physics::{Kind, Particle, Particles, Solver, Vector};
+use eisph_runtime::pool::{Pinning, worker_pool};
+use eisph_runtime::{Comm, Event, Trace, run_ranks};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
 
 /// One fluid particle at the centre of every cell of a 4 × 4 × 2 grid of unit cells, the
 /// particle with id 1000 at (1.9, 1.9, 0.5), just below both cuts at x = 2 and y = 2.
@@ -138,4 +145,154 @@ fn stages_exchange_after_their_border_blocks_with_interior_tasks_pending() {
     let overlap = summary.parallel.overlap.expect("overlap figures");
     println!("stage exchanges {stages:?}; {:.0} % of message wait hidden", 100.0 * overlap.hidden_share());
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// A rank's recorder that keeps the runtime trace and tells a waiting exchange when an
+/// interior task of a stage has finished.
+struct Watched {
+    trace: Arc<Trace>,
+    /// (stage, end) of every finished interior task.
+    interior: Mutex<Vec<(&'static str, Instant)>>,
+    finished: Condvar,
+}
+
+impl Recorder for Watched {
+    fn task(&self, stage: &'static str, group: Group, block: usize, particles: usize, start: Instant, end: Instant) {
+        let category = if group == Group::Interior { "interior" } else { "border" };
+        self.trace.task(stage, category, block, particles, start, end);
+        if group == Group::Interior {
+            self.interior.lock().unwrap().push((stage, end));
+            self.finished.notify_all();
+        }
+    }
+
+    fn exchange(&self, what: &'static str, start: Instant, end: Instant) {
+        self.trace.exchange(what, start, end);
+    }
+}
+
+/// A network slower than any interior task: a halo message arrives only after an interior
+/// task of its stage has finished on the receiving rank (a gate on events, not a delay:
+/// nothing depends on the machine's speed). If the runtime ran interior blocks only after
+/// the exchange, the gate would never open and the step would fail.
+struct SlowNetwork<'a, E> {
+    inner: E,
+    watched: &'a Watched,
+}
+
+impl<E> SlowNetwork<'_, E> {
+    fn deliver_after_interior(&self, stage: &'static str, entered: Instant) -> Result<(), String> {
+        let mut done = self.watched.interior.lock().unwrap();
+        while !done.iter().any(|&(s, end)| s == stage && end >= entered) {
+            let (d, wait) = self.watched.finished.wait_timeout(done, Duration::from_secs(120)).unwrap();
+            if wait.timed_out() {
+                return Err(format!("no interior {stage} task ran while its halo message was in flight"));
+            }
+            done = d;
+        }
+        Ok(())
+    }
+}
+
+impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
+    fn has_halo(&self) -> bool {
+        self.inner.has_halo()
+    }
+    fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), String> {
+        self.inner.redistribute(sub)
+    }
+    fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), String> {
+        let entered = Instant::now();
+        self.inner.exchange_f64(field, border, halo)?;
+        self.deliver_after_interior("source_sweep", entered)
+    }
+    fn exchange_density_velocity(
+        &mut self,
+        rho_border: &[f64],
+        vel_border: &[Vector<D>],
+        rho_halo: &mut [f64],
+        vel_halo: &mut [Vector<D>],
+    ) -> Result<(), String> {
+        let entered = Instant::now();
+        self.inner.exchange_density_velocity(rho_border, vel_border, rho_halo, vel_halo)?;
+        self.deliver_after_interior("density_predict", entered)
+    }
+    fn max(&mut self, values: &mut [f64]) -> Result<(), String> {
+        self.inner.max(values)
+    }
+    fn sum(&mut self, values: &mut [f64]) -> Result<(), String> {
+        self.inner.sum(values)
+    }
+    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), String> {
+        self.inner.sum_i128(values)
+    }
+}
+
+/// In the trace of a 2-rank run (one worker thread each) over a network slower than an
+/// interior task, every stage exchange overlaps an interior task of its stage, rank and
+/// step in the recorded task times.
+#[test]
+fn interior_tasks_run_while_halo_messages_are_in_flight() {
+    let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false")]);
+    let steps = 10;
+    let params = setup::params(&scene);
+    let (all, domain) = setup::initial_state::<2>(&scene).expect("setup");
+    let global = CellGrid::covering(Vector::ZERO, params.kernel(2).support(), domain.lo, domain.hi);
+    let slices = decompose(&all, &global, Split { columns: 2, pieces: 1 }).expect("slices");
+    let epoch = Instant::now();
+    let events: Vec<Event> = run_ranks(2, |mut comm| {
+        let rank = comm.rank();
+        let mut solver = Solver::unprepared(
+            params.clone(),
+            owned_part(&all, &global, &slices, rank),
+            Vector::ZERO,
+            domain.lo,
+            domain.hi,
+        );
+        let (grid, border) = layout(&global, &slices.plan(rank));
+        solver.sub.set_layout(grid, border);
+        solver.set_pool(Arc::new(worker_pool(rank, 1, Pinning::None).expect("pool")));
+        let watched = Arc::new(Watched {
+            trace: Arc::new(Trace::new(rank, epoch)),
+            interior: Mutex::default(),
+            finished: Condvar::new(),
+        });
+        solver.set_recorder(watched.clone());
+        let mut ex =
+            SlowNetwork { inner: Decomposed::new(&mut comm, slices.clone(), global.clone()), watched: &watched };
+        solver.prepare(&mut ex).expect("prepare");
+        for step in 1..=steps {
+            watched.trace.set_step(step);
+            solver.step_with(&mut ex).unwrap_or_else(|e| panic!("rank {rank}, step {step}: {e}"));
+        }
+        watched.trace.take()
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    let stage_exchanges: Vec<&Event> =
+        events.iter().filter(|e| e.category == "exchange" && e.name != "neighbours").collect();
+    assert_eq!(stage_exchanges.len() as u64, 2 * 2 * steps, "two exchanges per step and rank");
+    for x in &stage_exchanges {
+        let (a, b) = (x.start_us, x.start_us + x.duration_us);
+        let hidden = events.iter().any(|t| {
+            t.category == "interior"
+                && (t.rank, t.step) == (x.rank, x.step)
+                && t.name == x.name
+                && t.start_us < b
+                && t.start_us + t.duration_us > a
+        });
+        assert!(
+            hidden,
+            "rank {} step {}: no interior {} task during its exchange {a:.0}..{b:.0} µs",
+            x.rank, x.step, x.name
+        );
+    }
+    let share = eisph_runtime::trace::overlap(&events).hidden_share();
+    println!(
+        "{} stage exchanges, each overlapped by interior tasks; {:.0} % of their time hidden",
+        stage_exchanges.len(),
+        100.0 * share
+    );
+    assert!(share > 0.0);
 }
