@@ -53,30 +53,55 @@ impl Split {
     }
 }
 
-/// Work of a particle of each kind relative to a fluid particle, for the initial split: a
-/// fluid particle makes three neighbour passes a step (density + predict, source + sweep,
-/// correction), a wall particle about two and a half, a dummy none (its ⟨ρ⟩ is ρ0 and its
-/// pressure its wall particle's). The measured-time balancer refines this.
-pub fn work_weight(kind: Kind) -> f64 {
+/// Work of a particle in a step, relative to a fluid particle in the bulk, for the initial
+/// split. Two parts: the stages proper (a fluid particle makes three neighbour passes:
+/// density + predict, source + sweep, correction; a wall particle a lighter density pass
+/// and the sweep; a dummy takes its wall particle's pressure), and building its neighbour
+/// list, which scans every particle of the adjacent cells, so costs in proportion to how
+/// full they are (`fill`: candidates over those of a full neighbourhood; dummies get no
+/// list). The shares were measured in traces of dam_break_3d at 300 k particles (README,
+/// "Ranks and threads"); the measured-time balancer refines the split from there.
+pub fn work_weight(kind: Kind, fill: f64) -> f64 {
+    const LISTS: f64 = 0.5;
     match kind {
-        Kind::Fluid => 1.0,
-        Kind::Wall => 0.8,
-        Kind::Dummy => 0.05,
+        Kind::Fluid => 0.5 + LISTS * fill,
+        Kind::Wall => 0.28 + LISTS * fill,
+        Kind::Dummy => 0.01,
     }
 }
 
-/// The slice grid of `split` over the global cell grid, balanced by estimated work.
+/// The slice grid of `split` over the global cell grid, balanced by [`estimated_work`].
 pub fn decompose<const D: usize>(
     particles: &Particles<D>,
     global: &CellGrid<D>,
     split: Split,
 ) -> Result<SliceGrid<D>, DecompositionError> {
-    let dims = global.dims();
-    let mut count = vec![0.0; global.n_cells()];
-    for (&x, &k) in particles.pos.iter().zip(&particles.kind) {
-        count[global.cell_of(x)] += work_weight(k);
+    let work = estimated_work(particles, global);
+    SliceGrid::balanced(global.dims(), split.columns, split.pieces, |c| work[global.linear(c)])
+}
+
+/// The [`work_weight`] of each cell of `global`: the sum over its particles, whose list
+/// fill is the particle count of the cell's neighbourhood over the fullest one's.
+pub fn estimated_work<const D: usize>(particles: &Particles<D>, global: &CellGrid<D>) -> Vec<f64> {
+    let n_cells = global.n_cells();
+    let cells: Vec<usize> = particles.pos.iter().map(|&x| global.cell_of(x)).collect();
+    let mut count = vec![0usize; n_cells];
+    for &c in &cells {
+        count[c] += 1;
     }
-    SliceGrid::balanced(dims, split.columns, split.pieces, |c| count[global.linear(c)])
+    let candidates: Vec<usize> = (0..n_cells)
+        .map(|c| {
+            let mut n = 0;
+            global.for_each_adjacent(global.coords(c), |a| n += count[a]);
+            n
+        })
+        .collect();
+    let full = candidates.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let mut work = vec![0.0; n_cells];
+    for (&c, &k) in cells.iter().zip(&particles.kind) {
+        work[c] += work_weight(k, candidates[c] as f64 / full);
+    }
+    work
 }
 
 /// The cell box subdomain `rank` keeps, as a physics cell grid, and its border mask.
@@ -350,6 +375,51 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use eisph_physics::Particle;
+
+    /// A 2-D tank floor 12 cells long (one wall row, one dummy row per cell) under fluid in
+    /// its first 4 cells, 2 cells deep; cells of edge 1, 4 particles per cell row.
+    fn wet_and_dry_floor() -> Particles<2> {
+        let mut ps = Particles::default();
+        let mut add = |kind: Kind, x: f64, y: f64| {
+            let id = ps.len() as u64;
+            ps.push(Particle { id, kind, pos: Vector([x, y]), vel: Vector::ZERO, rho: 1000.0, p: 0.0, parent: id });
+        };
+        for i in 0..48 {
+            let x = 0.125 + 0.25 * i as f64;
+            add(Kind::Dummy, x, 0.25);
+            add(Kind::Wall, x, 0.75);
+            if x < 4.0 {
+                for j in 0..8 {
+                    add(Kind::Fluid, x, 1.125 + 0.25 * j as f64);
+                }
+            }
+        }
+        ps
+    }
+
+    #[test]
+    fn wet_cells_weigh_more_than_dry_ones_and_the_split_halves_the_work() {
+        let ps = wet_and_dry_floor();
+        let global = CellGrid::from_box(Vector::ZERO, 1.0, [0, 0], [12, 3]);
+        let work = estimated_work(&ps, &global);
+        let floor = |x: usize| work[global.linear([x, 0])];
+        // same particles in every floor cell: the one under the water scans more candidates
+        assert!(floor(2) > floor(8), "wet {} dry {}", floor(2), floor(8));
+        assert_eq!(floor(8), floor(9), "dry cells alike");
+        assert!(work_weight(Kind::Dummy, 1.0) < work_weight(Kind::Wall, 0.0));
+        assert!(work_weight(Kind::Wall, 1.0) < work_weight(Kind::Fluid, 1.0));
+        let slices = decompose(&ps, &global, Split { columns: 2, pieces: 1 }).unwrap();
+        let share = |rank: usize| -> f64 {
+            (0..global.n_cells()).filter(|&l| slices.owner(global.coords(l)) == rank).map(|l| work[l]).sum()
+        };
+        let (a, b) = (share(0), share(1));
+        let layer = (0..3).map(|y| work[global.linear([3, y])]).sum::<f64>();
+        assert!((a - b).abs() <= layer, "work {a} and {b} differ by more than the heaviest layer {layer}");
+        // the wet rank holds fewer particles than the dry one
+        let n = |rank: usize| ps.pos.iter().filter(|&&x| slices.owner(global.local_coords(x)) == rank).count();
+        assert!(n(0) < n(1), "{} {}", n(0), n(1));
+    }
 
     #[test]
     fn default_splits() {

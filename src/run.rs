@@ -91,8 +91,8 @@ pub struct Parallel {
     pub ranks: usize,
     pub threads_per_rank: usize,
     pub split: Split,
-    /// Owned particles per rank at the end.
-    pub particles_per_rank: Vec<usize>,
+    /// Owned particles per rank at the end, by kind.
+    pub particles_per_rank: Vec<Counts>,
     /// Point-to-point messages and bytes per step, all ranks together.
     pub messages_per_step: f64,
     pub bytes_per_step: f64,
@@ -367,11 +367,26 @@ fn run_rank<C: Comm, const D: usize>(
     // Collective wrap-up: traffic, particle counts per rank, trace.
     let mut totals = [traffic.messages as f64, traffic.bytes as f64];
     ex.comm().sum(&mut totals)?;
-    let owned = (solver.sub.n_owned() as u64).to_le_bytes().to_vec();
-    let per_rank: Vec<usize> = ex
+    let mut by_kind = [0u64; 3];
+    for &k in &solver.particles().kind[..solver.sub.n_owned()] {
+        by_kind[k as usize] += 1;
+    }
+    let owned: Vec<u8> = by_kind.iter().flat_map(|n| n.to_le_bytes()).collect();
+    let per_rank: Vec<Counts> = ex
         .comm()
         .gather(owned)?
-        .map(|v| v.iter().map(|b| u64::from_le_bytes(b[..8].try_into().unwrap_or([0; 8])) as usize).collect())
+        .map(|parts| {
+            parts
+                .iter()
+                .map(|b| {
+                    let n = |k: usize| {
+                        b.get(8 * k..8 * k + 8)
+                            .map_or(0, |w| u64::from_le_bytes(w.try_into().unwrap_or([0; 8])) as usize)
+                    };
+                    Counts::of([n(0), n(1), n(2)])
+                })
+                .collect()
+        })
         .unwrap_or_default();
     let events = match &trace {
         Some(t) => {

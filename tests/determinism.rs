@@ -26,7 +26,7 @@ fn run_case(scene: &Scene, name: &str, ranks: usize, split: Option<Split>, threa
     assert_eq!(summary.steps, 200);
     assert_eq!(summary.parallel.ranks, ranks);
     assert_eq!(
-        summary.parallel.particles_per_rank.iter().sum::<usize>(),
+        summary.parallel.particles_per_rank.iter().map(|c| c.total).sum::<usize>(),
         summary.particles.total,
         "particles conserved"
     );

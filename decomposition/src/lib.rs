@@ -85,12 +85,19 @@ pub fn balanced_cuts(weight: &[f64], pieces: usize) -> Vec<usize> {
     let mut cuts = vec![0];
     let mut acc = 0.0;
     for (i, w) in weight.iter().enumerate() {
+        let before = acc;
         acc += w;
-        // the next cut goes after layer i once the running weight reaches its share, if
-        // every remaining piece still gets a layer
+        // the next cut goes at a face of layer i once the running weight reaches its share
+        // (the face nearer the share, if the piece before it keeps a layer), if every
+        // remaining piece still gets a layer
         let next = cuts.len();
-        if next < pieces && acc >= total * next as f64 / pieces as f64 && cells - (i + 1) >= pieces - next {
-            cuts.push(i + 1);
+        let share = total * next as f64 / pieces as f64;
+        if next < pieces && acc >= share {
+            let last = *cuts.last().unwrap_or(&0);
+            let cut = if i > last && share - before < acc - share { i } else { i + 1 };
+            if cells - cut >= pieces - next {
+                cuts.push(cut);
+            }
         }
     }
     // too little weight to place every cut: spread the rest over the remaining layers
@@ -345,6 +352,9 @@ mod tests {
         assert!(c.windows(2).all(|w| w[0] < w[1]), "{c:?}");
         let c = balanced_cuts(&[10.0, 0.0, 0.0, 0.0], 4);
         assert_eq!(c, vec![0, 1, 2, 3, 4]);
+        // the nearer face: 3 | 1 + 5 is off by 3, 3 + 1 | 5 by 1
+        assert_eq!(balanced_cuts(&[3.0, 1.0, 5.0], 2), vec![0, 2, 3]);
+        assert_eq!(balanced_cuts(&[3.0, 5.0, 1.0], 2), vec![0, 1, 3]);
     }
 
     #[test]
