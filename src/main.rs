@@ -6,8 +6,17 @@ use eisph::check;
 use eisph::parallel::Split;
 use eisph::run::{RunError, RunOptions, run};
 use eisph::scene::Scene;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// Prints a line on stdout and carries on if nobody reads it any more (`eisph run … | head
+/// -1`): the results are in files, and a closed pipe must not end a long run in a panic.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
 
 #[derive(Parser)]
 #[command(name = "eisph", version, about = "Stabilized explicit incompressible SPH for tsunami run-up and flooding")]
@@ -201,7 +210,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             for w in check::warnings(&scene) {
                 eprintln!("warning: {w}");
             }
-            println!(
+            say!(
                 "{} steps to t = {:.4} s in {:.1} s wall on {} rank(s) × {} thread(s) ({}): {:.3} µs per particle per step ({:.3} per fluid particle), {} particles, peak memory {}",
                 summary.steps,
                 summary.simulated_time_s,
@@ -218,9 +227,9 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     .unwrap_or_else(|| "unknown".into()),
             );
             if let Some(o) = summary.parallel.overlap {
-                println!("message wait hidden behind interior tasks: {:.0} %", 100.0 * o.hidden_share());
+                say!("message wait hidden behind interior tasks: {:.0} %", 100.0 * o.hidden_share());
             }
-            println!("output in {}", out.display());
+            say!("output in {}", out.display());
             Ok(())
         }
         Command::Study { scene, vary, error, out, threads, quiet } => {
@@ -233,7 +242,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let outcomes = eisph::study::study(&scene, &vary, metric, &out, threads, !quiet)?;
             for o in &outcomes {
                 let label: Vec<String> = o.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-                println!(
+                say!(
                     "{:40} {:>11} error {:.4e}  {:8.2} s  {:.3} µs/particle/step{}",
                     label.join(" "),
                     o.metric,
@@ -243,7 +252,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     if o.failure.is_empty() { String::new() } else { format!("  FAILED: {}", o.failure) }
                 );
             }
-            println!("study.csv and pareto.png in {}", out.display());
+            say!("study.csv and pareto.png in {}", out.display());
             Ok(())
         }
         Command::Stress {
@@ -276,16 +285,16 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 threads,
                 out: Some(out.clone()),
             };
-            let report = eisph::stress::stress(&scene, &opts, |r| println!("{r}"))?;
+            let report = eisph::stress::stress(&scene, &opts, |r| say!("{r}"))?;
             for s in &report.searches {
-                println!("{s}");
+                say!("{s}");
             }
-            println!("stress.csv in {}", out.display());
+            say!("stress.csv in {}", out.display());
             Ok(())
         }
         Command::Check { scene } => {
             let scene = Scene::load(&scene)?;
-            print!("{}", check::report(&scene)?);
+            let _ = std::io::stdout().write_all(check::report(&scene)?.as_bytes());
             Ok(())
         }
     }

@@ -1,6 +1,6 @@
 //! The command line as a user meets it: `check` on every shipped case, errors on bad input
 //! (file:line:column, exit code 2, nothing written), and a short `run` that writes
-//! snapshots, gauges, plots and the summary.
+//! snapshots, gauges, plots and the summary, also when nobody reads its stdout.
 
 mod common;
 
@@ -112,4 +112,24 @@ fn short_run_writes_every_output() {
         assert_eq!(&png[1..4], b"PNG");
     }
     assert!(!std::fs::read_dir(&dir).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
+}
+
+/// Nobody reads stdout any more (`eisph run … | head -1`): the run still finishes, writes
+/// its files and exits 0, without a panic.
+#[test]
+fn a_closed_stdout_does_not_stop_a_run() {
+    let dir = scratch("closed-pipe");
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_eisph"))
+        .args(["run", "cases/dam_break_2d.toml", "--out", dir.to_str().unwrap(), "--steps", "3", "--quiet"])
+        .current_dir(common::root())
+        .stdout(writer)
+        .output()
+        .expect("eisph runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(dir.join("summary.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
 }
