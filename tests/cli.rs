@@ -72,7 +72,11 @@ fn bad_input_is_located_and_exits_2() {
     }
     let out = eisph(&["check", "cases/no_such_case.toml"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_case.toml"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no_such_case.toml: cannot read the scene"),
+        "no position for a file that cannot be read: {err}"
+    );
     let out = eisph(&["run", "cases/dam_break_2d.toml", "--end-time", "-1", "--out", dir.join("x").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }

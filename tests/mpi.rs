@@ -11,9 +11,18 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
+/// A scene written beside the shipped cases, removed when dropped (also when a test fails).
+struct TempScene(std::path::PathBuf);
+
+impl Drop for TempScene {
+    fn drop(&mut self) {
+        std::fs::remove_file(&self.0).ok();
+    }
+}
+
 /// Writes `case` with `key=value` overrides beside the shipped cases (references resolve
 /// against the scene's folder) and returns its path.
-fn scene_file(case: &str, overrides: &[&str]) -> std::path::PathBuf {
+fn scene_file(case: &str, overrides: &[&str]) -> TempScene {
     let mut text = std::fs::read_to_string(common::root().join("cases").join(format!("{case}.toml"))).unwrap();
     for o in overrides {
         let (key, value) = o.split_once('=').unwrap();
@@ -22,7 +31,7 @@ fn scene_file(case: &str, overrides: &[&str]) -> std::path::PathBuf {
     }
     let path = common::root().join("cases").join(format!(".mpi-test-{}-{case}.toml", std::process::id()));
     std::fs::write(&path, text).unwrap();
-    path
+    TempScene(path)
 }
 
 fn mpirun(np: usize, scene: &Path, out: &Path) -> serde_json::Value {
@@ -40,8 +49,9 @@ fn mpirun(np: usize, scene: &Path, out: &Path) -> serde_json::Value {
 
 fn contract(case: &str, overrides: &[&str]) {
     let base = std::env::temp_dir().join(format!("eisph-mpi-{}-{case}", std::process::id()));
-    let scene_path = scene_file(case, overrides);
-    let scene = eisph::scene::Scene::load(&scene_path).unwrap();
+    let scene_file = scene_file(case, overrides);
+    let scene_path = &scene_file.0;
+    let scene = eisph::scene::Scene::load(scene_path).unwrap();
     let reference = {
         let out = base.join("in-process");
         let opts =
@@ -51,7 +61,7 @@ fn contract(case: &str, overrides: &[&str]) {
     };
     for np in [2, 3] {
         let out = base.join(format!("np{np}"));
-        let s = mpirun(np, &scene_path, &out);
+        let s = mpirun(np, scene_path, &out);
         assert_eq!(s["parallel"]["backend"], "mpi");
         assert_eq!(s["parallel"]["ranks"], np);
         let state = common::final_state(&out);
@@ -65,7 +75,6 @@ fn contract(case: &str, overrides: &[&str]) {
         }
         println!("{case}: mpirun -np {np} bitwise identical to one in-process rank");
     }
-    std::fs::remove_file(&scene_path).ok();
     std::fs::remove_dir_all(&base).ok();
 }
 
