@@ -123,8 +123,9 @@ fn stages_exchange_after_their_border_blocks_with_interior_tasks_pending() {
         let mine: Vec<_> = border.iter().filter(|t| same(t, x, stage)).collect();
         assert!(!mine.is_empty(), "rank {} step {step}: exchange {stage} without border tasks", x["pid"]);
         for t in mine {
+            // (1 ns of slack for the µs floats of the trace file)
             assert!(
-                end(t) <= start(x),
+                end(t) <= start(x) + 1e-3,
                 "rank {} step {step}: {stage} border block still running at its exchange",
                 x["pid"]
             );
