@@ -13,6 +13,7 @@ use crate::scene::Scene;
 use crate::setup::{self, SetupError};
 use eisph_decomposition::DecompositionError;
 use eisph_physics::neighbours::CellGrid;
+use eisph_physics::particles::Codec;
 use eisph_physics::solver::{Group, Recorder};
 use eisph_physics::{Kind, Particles, Solver, SolverError, Vector};
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
@@ -367,27 +368,21 @@ fn run_rank<C: Comm, const D: usize>(
     // Collective wrap-up: traffic, particle counts per rank, trace.
     let mut totals = [traffic.messages as f64, traffic.bytes as f64];
     ex.comm().sum(&mut totals)?;
-    let mut by_kind = [0u64; 3];
-    for &k in &solver.particles().kind[..solver.sub.n_owned()] {
-        by_kind[k as usize] += 1;
+    let mut owned = Vec::with_capacity(3 * u64::SIZE);
+    for n in solver.particles().count_by_kind_of(solver.sub.n_owned()) {
+        (n as u64).put(&mut owned);
     }
-    let owned: Vec<u8> = by_kind.iter().flat_map(|n| n.to_le_bytes()).collect();
-    let per_rank: Vec<Counts> = ex
-        .comm()
-        .gather(owned)?
-        .map(|parts| {
-            parts
-                .iter()
-                .map(|b| {
-                    let n = |k: usize| {
-                        b.get(8 * k..8 * k + 8)
-                            .map_or(0, |w| u64::from_le_bytes(w.try_into().unwrap_or([0; 8])) as usize)
-                    };
-                    Counts::of([n(0), n(1), n(2)])
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+    let per_rank: Vec<Counts> = match ex.comm().gather(owned)? {
+        Some(parts) => parts
+            .iter()
+            .map(|b| {
+                let n = |k: usize| b.get(8 * k..8 * k + 8).and_then(u64::get).map(|n| n as usize);
+                Some(Counts::of([n(0)?, n(1)?, n(2)?]))
+            })
+            .collect::<Option<_>>()
+            .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?,
+        None => Vec::new(),
+    };
     let events = match &trace {
         Some(t) => {
             let mine = serde_json::to_vec(&t.take()).map_err(|e| RunError::Invariant(format!("trace: {e}")))?;

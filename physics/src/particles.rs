@@ -304,8 +304,13 @@ particle_fields! {
 impl<const D: usize> Particles<D> {
     /// Number of particles of each kind, indexed by `Kind as usize`.
     pub fn count_by_kind(&self) -> [usize; 3] {
+        self.count_by_kind_of(self.len())
+    }
+
+    /// The same for the first `n` stored particles (a subdomain's owned ones).
+    pub fn count_by_kind_of(&self, n: usize) -> [usize; 3] {
         let mut c = [0; 3];
-        for k in &self.kind {
+        for k in &self.kind[..n] {
             c[*k as usize] += 1;
         }
         c
