@@ -83,6 +83,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         beta: 0.8,
         sweeps: 1,
         pressure: eisph_physics::solver::PressureModel::Eisph,
+        wall_pressure: eisph_physics::WallPressure::Extrapolated,
         allow_negative_pressure: false,
         lattice_normalisation: true,
         ghost_surface: true,

@@ -6,6 +6,7 @@
 //! is the x–z plane). Parsing and validation happen before anything is written.
 
 use eisph_physics::KernelKind;
+use eisph_physics::WallPressure;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::ops::Range;
@@ -56,9 +57,31 @@ pub struct Scene {
     pub gauges: Vec<Gauge>,
     #[serde(default)]
     pub parallel: Option<ParallelSection>,
+    #[serde(default)]
+    pub checks: Checks,
     /// Where the scene was read from (relative reference files resolve against it).
     #[serde(skip)]
     pub path: PathBuf,
+}
+
+/// What a run does when a check after a step finds something wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnFailure {
+    /// Print a warning at the first occurrence, count them in `summary.json`, carry on.
+    #[default]
+    Warn,
+    /// Stop the run with an error (exit 1) at the first occurrence.
+    Error,
+}
+
+/// Checks after every step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Checks {
+    /// A fluid particle through a wall (its centre past the wall particle layer).
+    #[serde(default)]
+    pub walls: OnFailure,
 }
 
 /// How to cut the plan over ranks (DESIGN §4): `columns` in x, then `pieces_per_column` in y
@@ -150,6 +173,8 @@ pub enum NegativePressure {
 pub struct Pressure {
     #[serde(default)]
     pub solver: PressureSolver,
+    #[serde(default)]
+    pub wall: WallPressure,
     #[serde(default = "default_alpha")]
     pub alpha: f64,
     #[serde(default = "default_beta")]
@@ -218,6 +243,7 @@ impl Default for Pressure {
     fn default() -> Self {
         Self {
             solver: PressureSolver::default(),
+            wall: WallPressure::default(),
             alpha: default_alpha(),
             beta: default_beta(),
             sweeps: default_sweeps(),

@@ -45,6 +45,7 @@ pub fn params(scene: &Scene) -> Params {
                 acoustic_cfl: p.acoustic_cfl,
             },
         },
+        wall_pressure: p.wall,
         allow_negative_pressure: p.negative_pressure == NegativePressure::Allow,
         lattice_normalisation: p.lattice_normalisation,
         ghost_surface: p.ghost_surface,

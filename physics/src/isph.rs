@@ -12,12 +12,20 @@
 //!
 //! and p_i = 0 on the others. Dummies are eliminated (their hydrostatic offsets move to
 //! the right-hand side), which makes the operator non-symmetric: hence BiCGStab, not CG.
+//! With extrapolated walls (the default, [`WallPressure::Extrapolated`]) the rows are
+//! those of [`crate::stages`] instead: a fluid row sees its wall and dummy neighbours b as
+//! p_i + ρ0 g·(x_b − x_i) (Neumann), and a wet wall particle's row is the extrapolation,
+//!
+//! ```text
+//! (d_i − Σ_b a_ib) p_i − Σ_f a_if p_f = −B_i + ρ0 Σ_b a_ib g·(x_b − x_i)
+//! p_w − Σ_f ω_wf p_f = ρ0 Σ_f ω_wf g·(x_w − x_f),   ω_wf = W_wf / Σ_f W_wf   [Adami 2012]
+//! ```
 //! Negative pressures are clamped after the solve. Dot products are exact
 //! ([`exact_dot`]), so the iteration, and the result, are the same on any decomposition.
 
 use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
-use crate::solver::{Exchange, Field, Solver, SolverError};
+use crate::solver::{Exchange, Field, Solver, SolverError, WallPressure};
 use crate::vector::Vector;
 use rayon::prelude::*;
 
@@ -227,12 +235,31 @@ impl<const D: usize> Solver<D> {
         let blocks = self.sub.blocks();
         k.a.resize_with(blocks.len(), Vec::new);
         let kernel = c.kernel;
+        let mirror = c.wall_pressure == WallPressure::Extrapolated;
+        let extrapolated = |i: usize| ps.kind[i] == Kind::Wall && mirror;
+        // fluid rows leave mirrored boundary neighbours out of the product
+        let mirrored = |i: usize, j: usize| mirror && ps.kind[i] == Kind::Fluid && ps.kind[j] != Kind::Fluid;
         let fill = |(cache, b): (&mut Vec<f64>, &BlockNeighbours)| {
             cache.clear();
             for (li, i) in b.range().enumerate() {
+                if extrapolated(i) {
+                    // ω_wf = W_wf / Σ_f W_wf over fluid neighbours, 0 for the others
+                    let start = cache.len();
+                    for &j in b.of(li) {
+                        let j = j as usize;
+                        let fluid = ps.kind[j] == Kind::Fluid;
+                        cache.push(if fluid { kernel.w((ps.pos[i] - ps.pos[j]).norm()) } else { 0.0 });
+                    }
+                    let total: f64 = cache[start..].iter().sum();
+                    if total > 0.0 {
+                        cache[start..].iter_mut().for_each(|w| *w /= total);
+                    }
+                    continue;
+                }
                 for &j in b.of(li) {
-                    let r2 = (ps.pos[i] - ps.pos[j as usize]).norm2();
-                    cache.push(c.laplacian_weight(r2, kernel.f(r2.sqrt())));
+                    let j = j as usize;
+                    let r2 = (ps.pos[i] - ps.pos[j]).norm2();
+                    cache.push(if mirrored(i, j) { 0.0 } else { c.laplacian_weight(r2, kernel.f(r2.sqrt())) });
                 }
             }
         };
@@ -245,17 +272,34 @@ impl<const D: usize> Solver<D> {
             let mut at = 0;
             for (li, i) in b.range().enumerate() {
                 let (mut sum_a, mut shift) = (0.0, 0.0);
+                if extrapolated(i) {
+                    for &j in b.of(li) {
+                        let j = j as usize;
+                        shift += cache[at] * c.rho0 * g.dot(ps.pos[i] - ps.pos[j]); // [Adami 2012]
+                        at += 1;
+                    }
+                    (k.diag[i], k.rhs[i]) = if k.active[i] > 0.0 { (1.0, shift) } else { (1.0, 0.0) };
+                    continue;
+                }
+                let mut sum_mirrored = 0.0;
                 for &j in b.of(li) {
                     let j = j as usize;
-                    let a = cache[at];
+                    let mut a = cache[at];
                     at += 1;
-                    sum_a += a;
-                    if ps.kind[j] == Kind::Dummy && k.active[j] > 0.0 {
+                    if mirrored(i, j) {
+                        let r = ps.pos[i] - ps.pos[j];
+                        let r2 = r.norm2();
+                        a = c.laplacian_weight(r2, kernel.f(r2.sqrt()));
+                        sum_mirrored += a;
+                        shift += a * c.rho0 * g.dot(-r);
+                    } else if ps.kind[j] == Kind::Dummy && k.active[j] > 0.0 {
                         shift += a * k.offset[j];
                     }
+                    sum_a += a;
                 }
-                if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy {
-                    k.diag[i] = sum_a.max(c.a0);
+                let diag = sum_a.max(c.a0) - sum_mirrored;
+                if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy && diag > 0.0 {
+                    k.diag[i] = diag;
                     k.rhs[i] = -source[i] + shift;
                 } else {
                     k.diag[i] = 1.0;

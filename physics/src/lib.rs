@@ -23,5 +23,5 @@ pub mod vector;
 
 pub use kernel::{Kernel, KernelKind};
 pub use particles::{Kind, Particle, Particles};
-pub use solver::{Params, Solver, SolverError, StepStats, TimeStepPolicy};
+pub use solver::{Params, Solver, SolverError, StepStats, TimeStepPolicy, WallPressure};
 pub use vector::Vector;

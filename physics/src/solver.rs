@@ -50,6 +50,20 @@ pub enum PressureModel {
     Wcsph { sound_speed: f64, gamma: f64, delta: f64, artificial_viscosity: f64, acoustic_cfl: f64 },
 }
 
+/// How the pressure of wall particles is found by EISPH and ISPH (WCSPH has its own
+/// dynamic boundary particles). See [`crate::stages`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WallPressure {
+    /// From the fluid neighbours with the hydrostatic term [Adami et al. 2012, eq. 27]:
+    /// the wall pushes back with the pressure the fluid has there.
+    #[default]
+    Extrapolated,
+    /// Solved in the pressure equation like fluid particles [A12]; under impact the walls
+    /// lag the fluid and let particles through (kept for comparison with the seed method).
+    Solved,
+}
+
 /// Physical and numerical parameters of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Params {
@@ -73,6 +87,7 @@ pub struct Params {
     /// Explicit pressure sweeps per step (K).
     pub sweeps: usize,
     pub pressure: PressureModel,
+    pub wall_pressure: WallPressure,
     pub allow_negative_pressure: bool,
     /// Normalise W, ∇W and the Laplacian on the rest lattice ([`crate::lattice`]).
     pub lattice_normalisation: bool,
@@ -115,6 +130,8 @@ impl Params {
             alpha: self.alpha,
             beta: self.beta,
             allow_negative_pressure: self.allow_negative_pressure,
+            wall_pressure: self.wall_pressure,
+            wall_gap: 0.5 * self.dx,
         }
     }
 
@@ -282,6 +299,9 @@ pub struct StepStats {
     pub kinetic_energy: f64,
     /// Owned particles of all subdomains after the step's migration.
     pub particles: usize,
+    /// Fluid particles of all subdomains whose normal velocity the wall guard limited
+    /// ([`stages::pressure_acceleration`]).
+    pub guarded: usize,
 }
 
 /// The figures of the fluid particles a step has advanced, and the first that went
@@ -337,6 +357,8 @@ pub(crate) struct Scratch<const D: usize> {
     pub(crate) source: Vec<f64>,
     p_next: Vec<f64>,
     acc: Vec<Vector<D>>,
+    /// Normal speed the wall guard took from each fluid particle this step.
+    guard: Vec<f64>,
     /// WCSPH: the state at the start of the step.
     x0: Vec<Vector<D>>,
     u0: Vec<Vector<D>>,
@@ -619,10 +641,11 @@ impl<const D: usize> Solver<D> {
         if let Some(w) = self.params.wcsph() {
             self.wcsph_dummies(ex, &w)?;
         }
-        let mut sums = [stats.kinetic_energy, self.sub.n_owned() as f64];
+        let mut sums = [stats.kinetic_energy, self.sub.n_owned() as f64, stats.guarded as f64];
         ex.sum(&mut sums).map_err(|m| self.exchange_error(m))?;
         stats.kinetic_energy = sums[0];
         stats.particles = sums[1] as usize;
+        stats.guarded = sums[2] as usize;
         self.last = stats;
         Ok(stats)
     }
@@ -650,6 +673,7 @@ impl<const D: usize> Solver<D> {
         s.source.resize(n, 0.0);
         s.p_next.resize(n, 0.0);
         s.acc.resize(n, Vector::ZERO);
+        s.guard.resize(n, 0.0);
         Ok(())
     }
 
@@ -750,22 +774,24 @@ impl<const D: usize> Solver<D> {
             StageRun { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let (blocks, _, ps) = self.sub.stage_view_mut();
         let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
+        let vel_star = &self.scratch.vel_star;
         run.run(
             "correct",
             blocks,
-            &mut self.scratch.acc[..],
-            &|b, out: &mut [Vector<D>]| stages::pressure_acceleration(&c, b, kind, pos, rho, p, out),
+            (&mut self.scratch.acc[..], &mut self.scratch.guard[..]),
+            &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p, vel_star, dt, out),
             None,
         )
-        .map_err(|m| SolverError::Exchange { step: 0, message: m })?;
+        .map_err(|m| SolverError::Exchange { step: self.steps, message: m })?;
         let n = self.sub.n_owned();
         let ps = &mut self.sub.particles;
-        let (vs, acc) = (&self.scratch.vel_star, &self.scratch.acc);
+        let (vs, acc, guard) = (&self.scratch.vel_star, &self.scratch.acc, &self.scratch.guard);
         let mut tally = Tally::new(dt);
         for i in 0..n {
             if ps.kind[i] != Kind::Fluid {
                 continue;
             }
+            tally.stats.guarded += usize::from(guard[i] > 0.0);
             let u = vs[i] + acc[i] * dt;
             let a = (u - ps.vel[i]) * (1.0 / dt);
             ps.vel[i] = u;

@@ -409,8 +409,12 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     let c = *s.constants();
     let n = s.sub.n_owned();
     let (blocks, ps) = (s.sub.blocks(), &s.sub.particles);
+    // no walls: the wall guard never acts
+    let still = vec![Vector::ZERO; ps.len()];
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
-        stages::pressure_acceleration(&c, bl, &ps.kind, &ps.pos, &ps.rho, &ps.p, out)
+        let mut guard = vec![0.0; out.len()];
+        stages::pressure_acceleration(&c, bl, &ps.kind, &ps.pos, &ps.rho, &ps.p, &still, 1e-6, (out, &mut guard));
+        assert!(guard.iter().all(|&g| g == 0.0));
     });
     // −(1/ρ)∇p: the symmetric sum is Σ_j m (p_i + p_j)/ρ0² F r_ij = κ b/ρ0 on the lattice.
     let exact = b_vec * (-kappa / RHO0);
@@ -584,6 +588,107 @@ fn dummies_take_wall_pressure_plus_hydrostatic_difference() {
     assert!(below2 > 0 && n2 > dry2 && below3 > 0 && n3 > dry3);
     // one addition of ρ0 g Δz to p_w: one rounding of ρ0 g H
     assert!(w2 < 1e-14 && w3 < 1e-14, "{w2} {w3}");
+}
+
+// ---------------------------------------------------------------------------------------
+// 7b. Extrapolated wall pressure and the wall guard.
+
+/// Worst |p_w − max(0, ρ0 g (H − z_w))| / (ρ0 g H) over the wet wall particles of a tank
+/// after one sweep from the hydrostatic fluid pressure ρ0 g (H − z), and how many of them
+/// sit above the surface (where the clamp acts); dry wall particles must get 0.
+fn extrapolated_wall_pressures<const D: usize>(fluid: &[f64], tank: &[f64]) -> (f64, usize, usize) {
+    let mut p = params(KernelKind::WendlandC2, 1.4, true);
+    p.gravity = G;
+    let layers = wall_layers(p.kernel(D).support(), DX);
+    let mut builder = Builder::<D>::new(DX, layers);
+    builder.fluid_block(&Aabb { min: Vector::ZERO, max: unit(fluid) }, &[]).unwrap();
+    builder.tank(&Aabb { min: Vector::ZERO, max: unit(tank) }).unwrap();
+    let pad = Vector([(layers + 2) as f64 * DX; D]);
+    let mut s = Solver::new(p, builder.finish(), Vector::ZERO, Vector::ZERO - pad, unit::<D>(tank) + pad);
+    let surface = fluid[D - 1];
+    for i in 0..s.sub.particles.len() {
+        let fluid = s.sub.particles.kind[i] == Kind::Fluid;
+        s.sub.particles.p[i] = if fluid { RHO0 * G * (surface - s.sub.particles.pos[i].z()) } else { 0.0 };
+    }
+    let g = Vector::<D>::vertical(-G);
+    s.density_predict(&mut Local, g, 1e-4).expect("local");
+    s.source_sweep(&mut Local, g, 1e-4).expect("local");
+    let ps = s.particles();
+    let (mut worst, mut above, mut wet) = (0.0f64, 0, 0);
+    for_each_list(s.sub.blocks(), |i, nbrs| {
+        if ps.kind[i] != Kind::Wall {
+            return;
+        }
+        if !nbrs.iter().any(|&j| ps.kind[j as usize] == Kind::Fluid) {
+            assert_eq!(ps.p[i], 0.0, "a dry wall particle has no pressure");
+            return;
+        }
+        wet += 1;
+        let depth = surface - ps.pos[i].z();
+        above += usize::from(depth < 0.0);
+        worst = worst.max((ps.p[i] - RHO0 * G * depth.max(0.0)).abs() / (RHO0 * G * surface));
+    });
+    (worst, wet, above)
+}
+
+#[test]
+fn extrapolated_walls_carry_the_hydrostatic_pressure() {
+    let (w2, n2, above2) = extrapolated_wall_pressures::<2>(&[0.4, 0.3], &[0.4, 0.5]);
+    let (w3, n3, above3) = extrapolated_wall_pressures::<3>(&[0.2, 0.2, 0.16], &[0.2, 0.26, 0.3]);
+    println!(
+        "extrapolated walls: 2-D {n2} wet ({above2} above the surface), worst {w2:.1e} ρ0gH; 3-D {n3} ({above3}), {w3:.1e}"
+    );
+    assert!(above2 > 0 && above3 > 0, "wall particles above the surface are exercised");
+    // each term p_f + ρ0 g (z_f − z_w) is ρ0 g (H − z_w): a Shepard mean of equal values
+    assert!(w2 < 1e-12 && w3 < 1e-12, "{w2} {w3}");
+}
+
+/// One fluid particle at height `z0` above a tank floor (face at z = 0) moving at `w`
+/// vertically for Δt: its height and vertical speed after the correction, and the count
+/// of guarded particles.
+fn guarded_fall(z0: f64, w: f64, dt: f64) -> (f64, f64, usize) {
+    // no viscosity: the wall particles at rest would slow it
+    let mut p = params(KernelKind::WendlandC2, 1.4, true);
+    p.nu = 0.0;
+    let layers = wall_layers(p.kernel(2).support(), DX);
+    let mut builder = Builder::<2>::new(DX, layers);
+    builder.tank(&Aabb { min: Vector::ZERO, max: Vector([0.2, 0.2]) }).unwrap();
+    let mut ps = builder.finish();
+    ps.push(Particle {
+        id: 1 << 40,
+        kind: Kind::Fluid,
+        pos: Vector([0.1, z0]),
+        vel: Vector([0.0, w]),
+        rho: 0.0,
+        p: 0.0,
+        parent: 1 << 40,
+    });
+    let pad = Vector([(layers + 2) as f64 * DX; 2]);
+    let mut s = Solver::new(p, ps, Vector::ZERO, Vector::ZERO - pad, Vector([0.2, 0.2]) + pad);
+    s.density_predict(&mut Local, Vector::ZERO, dt).expect("local");
+    s.source_sweep(&mut Local, Vector::ZERO, dt).expect("local");
+    let stats = s.correct(dt).expect("finite");
+    let ps = s.particles();
+    let i = (0..ps.len()).find(|&i| ps.kind[i] == Kind::Fluid).expect("the fluid particle");
+    (ps.pos[i].z(), ps.vel[i].z(), stats.guarded)
+}
+
+#[test]
+fn wall_guard_stops_fluid_at_the_wall_face() {
+    let dt = 1e-3;
+    // 2 m/s towards the floor from 0.05 dx above its face: stops on the face
+    let (z, w, n) = guarded_fall(0.05 * DX, -2.0, dt);
+    println!("guarded fall: z = {z:.3e} m, w = {w:.4} m/s, {n} guarded");
+    assert_eq!(n, 1);
+    assert!(z.abs() < 1e-15, "stops on the face, not behind it: z = {z}");
+    assert!((w + 0.05 * DX / dt).abs() < 1e-9, "keeps the speed that brings it to the face: {w}");
+    // already behind the face: it may not go deeper, and is not pushed out
+    let (z, w, n) = guarded_fall(-0.1 * DX, -2.0, dt);
+    assert_eq!((n, w), (1, 0.0));
+    assert_eq!(z, -0.1 * DX);
+    // moving away, or far from the wall: untouched
+    assert_eq!(guarded_fall(0.05 * DX, 2.0, dt), (0.05 * DX + 2.0 * dt, 2.0, 0));
+    assert_eq!(guarded_fall(3.0 * DX, -2.0, dt), (3.0 * DX - 2.0 * dt, -2.0, 0));
 }
 
 // ---------------------------------------------------------------------------------------

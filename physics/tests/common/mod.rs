@@ -30,6 +30,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         beta: 0.97,
         sweeps: 1,
         pressure: eisph_physics::solver::PressureModel::Eisph,
+        wall_pressure: eisph_physics::WallPressure::Extrapolated,
         allow_negative_pressure: false,
         lattice_normalisation: normalise,
         ghost_surface: false,
