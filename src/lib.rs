@@ -4,6 +4,7 @@
 //! scene: scene → particles + geometry → solver → output, gauges and summary.
 
 pub mod check;
+pub mod containment;
 pub mod gauges;
 pub mod output;
 pub mod parallel;

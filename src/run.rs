@@ -6,10 +6,11 @@
 //! (feature `mpi`). Rank 0 gathers what it writes; particles are written in id order, so
 //! files do not depend on the decomposition.
 
+use crate::containment::{Containment, Survey, Tracker, Walls};
 use crate::gauges::{GaugeError, Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotWriter, write_atomic};
 use crate::parallel::{Decomposed, Split, decompose, layout, owned_part};
-use crate::scene::Scene;
+use crate::scene::{OnFailure, Scene};
 use crate::setup::{self, SetupError};
 use eisph_decomposition::DecompositionError;
 use eisph_physics::neighbours::CellGrid;
@@ -44,6 +45,10 @@ pub enum RunError {
     Options(String),
     #[error("internal error: {0}")]
     Invariant(String),
+    #[error(
+        "step {step} (t = {time:.6} s): {offender} — it went through the wall, and the scene's [checks] walls = \"error\" stops the run"
+    )]
+    ThroughWall { step: u64, time: f64, offender: crate::containment::Offender },
 }
 
 /// Command-line choices that are not part of the scene.
@@ -125,6 +130,8 @@ pub struct Summary {
     pub isph_iterations_per_step: Option<f64>,
     pub isph_last_residual: Option<f64>,
     pub final_gauges: Vec<(String, f64)>,
+    /// Fluid through walls and outside the domain, checked after every step.
+    pub containment: Containment,
     pub parallel: Parallel,
     /// The scene as parsed, defaults filled in.
     pub options: Scene,
@@ -284,6 +291,8 @@ fn run_rank<C: Comm, const D: usize>(
     let mut snapshots =
         if root && scene.simulation.snapshots { Some(SnapshotWriter::new(&opts.out, "eisph", D)?) } else { None };
     let mut gauges = Gauges::new(scene, &domain);
+    let walls = Walls::new(scene, domain);
+    let mut containment = Tracker::default();
     let bar = progress_bar(root && opts.progress, end, counts.total);
     let started = Instant::now();
     let mut written = 0;
@@ -343,6 +352,24 @@ fn run_rank<C: Comm, const D: usize>(
                 solver.steps()
             )));
         }
+        let local = walls.survey(solver.particles(), solver.sub.n_owned());
+        let combined = combine_surveys(ex.comm(), &local, D)?;
+        if containment.record(solver.steps(), solver.time(), &local, combined, stats.guarded)
+            && let Some(offender) = containment.first.as_ref().map(|f| f.particle.clone())
+        {
+            if scene.checks.walls == OnFailure::Error {
+                return Err(RunError::ThroughWall { step: solver.steps(), time: solver.time(), offender });
+            }
+            if root {
+                bar.suspend(|| {
+                    eprintln!(
+                        "warning: step {} (t = {:.6} s): {offender} — it went through the wall; summary.json counts all that do ([checks] walls = \"error\" stops the run instead)",
+                        solver.steps(),
+                        solver.time()
+                    )
+                });
+            }
+        }
         let s = ex.comm().take_stats();
         traffic.messages += s.messages;
         traffic.bytes += s.bytes;
@@ -382,6 +409,14 @@ fn run_rank<C: Comm, const D: usize>(
             .collect::<Option<_>>()
             .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?,
         None => Vec::new(),
+    };
+    let containment = match ex.comm().gather(containment.encode_ids())? {
+        Some(parts) => Some(
+            containment
+                .summary(&parts, solver.params().dx)
+                .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?,
+        ),
+        None => None,
     };
     let events = match &trace {
         Some(t) => {
@@ -425,6 +460,7 @@ fn run_rank<C: Comm, const D: usize>(
         isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
         isph_last_residual: isph.then(|| solver.last_solve().residual),
         final_gauges: gauges.latest(),
+        containment: containment.unwrap_or_default(),
         parallel: Parallel {
             backend: ex.comm().backend(),
             ranks: size,
@@ -439,6 +475,26 @@ fn run_rank<C: Comm, const D: usize>(
     };
     write_summary(&opts.out, &summary)?;
     Ok(Some(summary))
+}
+
+/// Every rank's containment survey combined in rank order, on every rank (a gather and a
+/// broadcast).
+fn combine_surveys<C: Comm + ?Sized>(comm: &mut C, local: &Survey, dim: usize) -> Result<Survey, RunError> {
+    if comm.size() == 1 {
+        return Ok(local.clone());
+    }
+    let bad = || RunError::Invariant("combining containment surveys: bad message".into());
+    let combined = match comm.gather(local.encode())? {
+        Some(parts) => {
+            let mut all = Survey::default();
+            for p in &parts {
+                all.combine(Survey::decode(p, dim).ok_or_else(bad)?);
+            }
+            all.encode()
+        }
+        None => Vec::new(),
+    };
+    Survey::decode(&comm.broadcast(combined)?, dim).ok_or_else(bad)
 }
 
 /// Multiples of an interval, each due once at the first time at or past it.

@@ -32,11 +32,11 @@
 //! Its result is also given as the Courant-like number C = Δt √(2 g H) / dx.
 
 use crate::check::CheckError;
+use crate::containment::Walls;
 use crate::output::{OutputError, write_atomic};
 use crate::scene::{FluidBlock, Scene, TimeStep, WallKind};
 use crate::setup::{self, Domain, SetupError};
-use eisph_physics::geometry::Aabb;
-use eisph_physics::{Kind, Particles, Solver, SolverError, Vector};
+use eisph_physics::{Kind, Particles, Solver, SolverError};
 use rayon::ThreadPool;
 use std::fmt;
 use std::fmt::Write as _;
@@ -567,98 +567,18 @@ fn finished<const D: usize>(solver: &Solver<D>, length: Length) -> bool {
 struct Checks<const D: usize> {
     dx: f64,
     speed_bound: f64,
-    /// Inner faces of the tanks.
-    tanks: Vec<Aabb<D>>,
-    obstacles: Vec<Aabb<D>>,
+    walls: Walls<D>,
     domain: Domain<D>,
-}
-
-fn aabb<const D: usize>(min: &[f64], max: &[f64]) -> Aabb<D> {
-    Aabb { min: Vector::from_slice(min).unwrap_or(Vector::ZERO), max: Vector::from_slice(max).unwrap_or(Vector::ZERO) }
-}
-
-/// A wall face a fluid particle can be behind.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Face {
-    /// The floor (vertical axis) or a side wall (`max`: the one on the axis's far side).
-    Tank {
-        tank: usize,
-        axis: usize,
-        max: bool,
-    },
-    Obstacle(usize),
-}
-
-impl Face {
-    fn name(self, dim: usize) -> String {
-        match self {
-            Face::Tank { tank, axis, .. } if axis == dim - 1 => format!("floor of tank {tank}"),
-            Face::Tank { tank, axis, max } => {
-                format!("{}-{} wall of tank {tank}", axis_name(axis, dim), if max { "max" } else { "min" })
-            }
-            Face::Obstacle(o) => format!("face of obstacle {o}"),
-        }
-    }
-}
-
-/// `axis` of a `D`-dimensional scene as a letter (the last is z).
-fn axis_name(axis: usize, dim: usize) -> &'static str {
-    match (axis, dim) {
-        (0, _) => "x",
-        (1, 3) => "y",
-        _ => "z",
-    }
 }
 
 impl<const D: usize> Checks<D> {
     fn new(scene: &Scene, domain: Domain<D>) -> Self {
-        let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
         Self {
             dx: scene.simulation.dx_m,
             speed_bound: SPEED_BOUND * (2.0 * scene.fluid.gravity_m_s2 * setup::fluid_height(scene)).sqrt(),
-            tanks: walls(WallKind::Tank).collect(),
-            obstacles: walls(WallKind::Obstacle).collect(),
+            walls: Walls::new(scene, domain),
             domain,
         }
-    }
-
-    /// How far beyond dx/2 the centre `x` is behind a wall face, and which face: if it is
-    /// outside every tank, the nearest tank's deepest face; else the obstacle it is deepest in.
-    fn behind_wall(&self, x: Vector<D>) -> Option<(f64, Face)> {
-        let half = 0.5 * self.dx;
-        let mut nearest: Option<(f64, Face)> = None;
-        for (tank, b) in self.tanks.iter().enumerate() {
-            let mut deepest = (b.min[D - 1] - half - x[D - 1], Face::Tank { tank, axis: D - 1, max: false });
-            for axis in 0..D - 1 {
-                for (depth, max) in [(b.min[axis] - half - x[axis], false), (x[axis] - b.max[axis] - half, true)] {
-                    if depth > deepest.0 {
-                        deepest = (depth, Face::Tank { tank, axis, max });
-                    }
-                }
-            }
-            if deepest.0 <= 0.0 {
-                return None;
-            }
-            if nearest.is_none_or(|n| deepest.0 < n.0) {
-                nearest = Some(deepest);
-            }
-        }
-        if nearest.is_some() {
-            return nearest;
-        }
-        let mut deepest: Option<(f64, Face)> = None;
-        for (o, b) in self.obstacles.iter().enumerate() {
-            let depth =
-                (0..D).map(|k| (x[k] - b.min[k] - half).min(b.max[k] - half - x[k])).fold(f64::INFINITY, f64::min);
-            if depth > 0.0 && deepest.is_none_or(|d| depth > d.0) {
-                deepest = Some((depth, Face::Obstacle(o)));
-            }
-        }
-        deepest
-    }
-
-    fn outside_domain(&self, x: Vector<D>) -> bool {
-        (0..D).any(|k| x[k] < self.domain.lo[k] || x[k] > self.domain.hi[k])
     }
 
     /// All checks on the particles after `step` steps at `time`; the first failing one.
@@ -699,17 +619,14 @@ impl<const D: usize> Checks<D> {
             );
             return Err(fail(Check::Speed, i, detail, fast.len()));
         }
-        let through: Vec<(usize, f64, Face)> =
-            fluid().filter_map(|i| self.behind_wall(ps.pos[i]).map(|(d, face)| (i, d, face))).collect();
-        if let Some((i, depth, face)) = through.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
-            let detail = format!(
-                "centre {:.3} dx behind the {} (past its wall layer at dx/2)",
-                depth / self.dx + 0.5,
-                face.name(D)
-            );
-            return Err(fail(Check::Wall, *i, detail, through.len()));
+        let survey = self.walls.survey(ps, ps.len());
+        if let Some(w) = &survey.worst {
+            let detail =
+                format!("centre {:.3} dx behind the {} (past its wall layer at dx/2)", w.depth_m / self.dx, w.wall);
+            let i = (0..ps.len()).find(|&i| ps.id[i] == w.id).unwrap_or(0);
+            return Err(fail(Check::Wall, i, detail, survey.through));
         }
-        let lost: Vec<usize> = fluid().filter(|&i| self.outside_domain(ps.pos[i])).collect();
+        let lost: Vec<usize> = fluid().filter(|&i| self.walls.outside_domain(ps.pos[i])).collect();
         if let Some(&i) = lost.first() {
             let detail =
                 format!("left the domain box {} … {}", coordinates(&self.domain.lo.0), coordinates(&self.domain.hi.0));
@@ -718,13 +635,10 @@ impl<const D: usize> Checks<D> {
         Ok(())
     }
 
-    /// Fluid particles behind a wall face and outside the domain.
+    /// Fluid particles through a wall and outside the domain.
     fn counts(&self, ps: &Particles<D>) -> (usize, usize) {
-        let fluid = || (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Fluid && ps.pos[i].is_finite());
-        (
-            fluid().filter(|&i| self.behind_wall(ps.pos[i]).is_some()).count(),
-            fluid().filter(|&i| self.outside_domain(ps.pos[i])).count(),
-        )
+        let survey = self.walls.survey(ps, ps.len());
+        (survey.through, survey.outside)
     }
 }
 
@@ -1047,26 +961,6 @@ mod tests {
         assert_eq!((s.largest_stable, s.smallest_unstable.is_none()), (Some(1e-2), true));
         let u = all(false);
         assert_eq!((u.largest_stable, u.smallest_unstable.map(|u| u.0)), (None, Some(1e-4)));
-    }
-
-    #[test]
-    fn wall_faces_are_dx_half_behind_the_inner_faces() {
-        let scene = case("dam_break_2d.toml");
-        let dx = scene.simulation.dx_m;
-        let domain = Domain { lo: Vector([-1.0, -1.0]), hi: Vector([2.0, 2.0]) };
-        let checks = Checks::<2>::new(&scene, domain);
-        let at = |x: f64, z: f64| checks.behind_wall(Vector([x, z]));
-        assert_eq!(at(0.1, 0.1), None);
-        assert_eq!(at(-0.49 * dx, 0.1), None, "in front of the wall layer");
-        assert_eq!(at(0.1, 0.5), None, "above the tank is open");
-        let (d, face) = at(-0.75 * dx, 0.1).expect("behind the x-min wall layer");
-        assert!((d - 0.25 * dx).abs() < 1e-12 && face == Face::Tank { tank: 0, axis: 0, max: false });
-        assert_eq!(face.name(2), "x-min wall of tank 0");
-        let (_, face) = at(0.73 + 0.6 * dx, 0.1).expect("behind the x-max wall layer");
-        assert_eq!(face.name(2), "x-max wall of tank 0");
-        let (_, face) = at(-0.55 * dx, -2.0 * dx).expect("in the corner, deeper below the floor");
-        assert_eq!(face.name(2), "floor of tank 0");
-        assert!(checks.outside_domain(Vector([0.1, -1.5])) && !checks.outside_domain(Vector([0.1, 0.1])));
     }
 
     #[test]

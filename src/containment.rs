@@ -1,0 +1,448 @@
+//! Containment: which fluid particles have gone through a wall or left the domain.
+//!
+//! Walls are the scene's boxes: a tank is the solid around its inner box (floor and sides,
+//! open at the top), an obstacle the solid inside its box. A fluid centre is *behind* a
+//! face when it is on the solid side of it, and *through* the wall when it is more than
+//! dx/2 behind, past the wall particle layer that sits at dx/2 behind the face: there it is
+//! among the wall particles. A centre above a tank's rim is not behind its side walls (it
+//! went over them). The deepest centre behind any face is also measured: a sliding sheet
+//! may graze a wall's face without passing its particles.
+//!
+//! Every run surveys its owned fluid after each step ([`Walls::survey`]); the ranks'
+//! surveys are combined in rank order ([`Survey::combine`]), so the reported particle is
+//! the same on any decomposition: the deepest through a wall, the lowest id on ties.
+
+use crate::scene::{Scene, WallKind};
+use crate::setup::Domain;
+use eisph_physics::geometry::Aabb;
+use eisph_physics::{Kind, Particles, Vector};
+use serde::Serialize;
+use std::collections::BTreeSet;
+use std::fmt;
+
+/// A wall face a fluid particle can be behind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Face {
+    /// The floor (vertical axis) or a side wall (`max`: the one on the axis's far side).
+    Tank {
+        tank: usize,
+        axis: usize,
+        max: bool,
+    },
+    Obstacle(usize),
+}
+
+impl Face {
+    /// E.g. "floor of tank 0", "x-max wall of tank 0", "face of obstacle 1" (indices count
+    /// tanks and obstacles separately, in scene order).
+    pub fn name(self, dim: usize) -> String {
+        match self {
+            Face::Tank { tank, axis, .. } if axis == dim - 1 => format!("floor of tank {tank}"),
+            Face::Tank { tank, axis, max } => {
+                format!("{}-{} wall of tank {tank}", axis_name(axis, dim), if max { "max" } else { "min" })
+            }
+            Face::Obstacle(o) => format!("face of obstacle {o}"),
+        }
+    }
+
+    fn encode(self) -> [f64; 4] {
+        match self {
+            Face::Tank { tank, axis, max } => [0.0, tank as f64, axis as f64, f64::from(u8::from(max))],
+            Face::Obstacle(o) => [1.0, o as f64, 0.0, 0.0],
+        }
+    }
+
+    fn decode(v: &[f64]) -> Self {
+        if v[0] == 0.0 {
+            Face::Tank { tank: v[1] as usize, axis: v[2] as usize, max: v[3] != 0.0 }
+        } else {
+            Face::Obstacle(v[1] as usize)
+        }
+    }
+}
+
+/// `axis` of a `D`-dimensional scene as a letter (the last is z).
+pub fn axis_name(axis: usize, dim: usize) -> &'static str {
+    match (axis, dim) {
+        (0, _) => "x",
+        (1, 3) => "y",
+        _ => "z",
+    }
+}
+
+/// The scene's walls and domain box, for containment checks.
+#[derive(Clone, Debug)]
+pub struct Walls<const D: usize> {
+    dx: f64,
+    /// Inner faces of the tanks.
+    tanks: Vec<Aabb<D>>,
+    obstacles: Vec<Aabb<D>>,
+    domain: Domain<D>,
+}
+
+fn aabb<const D: usize>(min: &[f64], max: &[f64]) -> Aabb<D> {
+    Aabb { min: Vector::from_slice(min).unwrap_or(Vector::ZERO), max: Vector::from_slice(max).unwrap_or(Vector::ZERO) }
+}
+
+/// A fluid particle through a wall.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Offender {
+    pub id: u64,
+    pub pos: Vec<f64>,
+    /// Distance of its centre behind the face [m].
+    pub depth_m: f64,
+    #[serde(skip)]
+    pub face: Face,
+    /// The face by name.
+    pub wall: String,
+}
+
+/// What a survey of fluid particles found.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Survey {
+    /// Fluid centres more than dx/2 behind a wall face.
+    pub through: usize,
+    /// Fluid centres outside the domain box.
+    pub outside: usize,
+    /// The deepest fluid centre behind any face [m] (0: none behind).
+    pub deepest_m: f64,
+    /// The deepest particle through a wall (lowest id on ties).
+    pub worst: Option<Offender>,
+    /// Ids of the particles through a wall and of those outside the domain (this
+    /// subdomain's; not part of [`Self::encode`]).
+    pub ids_through: Vec<u64>,
+    pub ids_outside: Vec<u64>,
+}
+
+impl<const D: usize> Walls<D> {
+    pub fn new(scene: &Scene, domain: Domain<D>) -> Self {
+        let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
+        Self {
+            dx: scene.simulation.dx_m,
+            tanks: walls(WallKind::Tank).collect(),
+            obstacles: walls(WallKind::Obstacle).collect(),
+            domain,
+        }
+    }
+
+    /// How far the centre `x` is behind a wall face [m], and which face: if it is outside
+    /// every tank (below its rim), the nearest tank's deepest face; else the obstacle it is
+    /// deepest in. `None` when it is in front of every face.
+    pub fn behind_face(&self, x: Vector<D>) -> Option<(f64, Face)> {
+        let mut nearest: Option<(f64, Face)> = None;
+        for (tank, b) in self.tanks.iter().enumerate() {
+            let mut deepest = (b.min[D - 1] - x[D - 1], Face::Tank { tank, axis: D - 1, max: false });
+            if x[D - 1] <= b.max[D - 1] {
+                for axis in 0..D - 1 {
+                    for (depth, max) in [(b.min[axis] - x[axis], false), (x[axis] - b.max[axis], true)] {
+                        if depth > deepest.0 {
+                            deepest = (depth, Face::Tank { tank, axis, max });
+                        }
+                    }
+                }
+            }
+            if deepest.0 <= 0.0 {
+                nearest = None;
+                break;
+            }
+            if nearest.is_none_or(|n| deepest.0 < n.0) {
+                nearest = Some(deepest);
+            }
+        }
+        if nearest.is_some() {
+            return nearest;
+        }
+        let mut deepest: Option<(f64, Face)> = None;
+        for (o, b) in self.obstacles.iter().enumerate() {
+            let depth = (0..D).map(|k| (x[k] - b.min[k]).min(b.max[k] - x[k])).fold(f64::INFINITY, f64::min);
+            if depth > 0.0 && deepest.is_none_or(|d| depth > d.0) {
+                deepest = Some((depth, Face::Obstacle(o)));
+            }
+        }
+        deepest
+    }
+
+    /// How far beyond the wall layer (dx/2 behind the face) `x` is, and the face, if it is.
+    pub fn through_wall(&self, x: Vector<D>) -> Option<(f64, Face)> {
+        self.behind_face(x).filter(|(d, _)| *d > 0.5 * self.dx)
+    }
+
+    pub fn outside_domain(&self, x: Vector<D>) -> bool {
+        (0..D).any(|k| x[k] < self.domain.lo[k] || x[k] > self.domain.hi[k])
+    }
+
+    /// Surveys the first `n` stored particles (a subdomain's owned ones); non-finite
+    /// positions are left to the solver's own check.
+    pub fn survey(&self, ps: &Particles<D>, n: usize) -> Survey {
+        let mut s = Survey::default();
+        for i in 0..n {
+            let x = ps.pos[i];
+            if ps.kind[i] != Kind::Fluid || !x.is_finite() {
+                continue;
+            }
+            if self.outside_domain(x) {
+                s.outside += 1;
+                s.ids_outside.push(ps.id[i]);
+            }
+            let Some((depth, face)) = self.behind_face(x) else { continue };
+            s.deepest_m = s.deepest_m.max(depth);
+            if depth <= 0.5 * self.dx {
+                continue;
+            }
+            s.through += 1;
+            let id = ps.id[i];
+            s.ids_through.push(id);
+            let worse = s.worst.as_ref().is_none_or(|w| depth > w.depth_m || (depth == w.depth_m && id < w.id));
+            if worse {
+                s.worst = Some(Offender { id, pos: x.0.to_vec(), depth_m: depth, face, wall: face.name(D) });
+            }
+        }
+        s
+    }
+}
+
+impl Survey {
+    /// Adds another subdomain's survey (counts add, the worse offender wins; ids are
+    /// rank-local and stay out of it).
+    pub fn combine(&mut self, other: Survey) {
+        self.through += other.through;
+        self.outside += other.outside;
+        self.deepest_m = self.deepest_m.max(other.deepest_m);
+        if let Some(o) = other.worst {
+            let worse =
+                self.worst.as_ref().is_none_or(|w| o.depth_m > w.depth_m || (o.depth_m == w.depth_m && o.id < w.id));
+            if worse {
+                self.worst = Some(o);
+            }
+        }
+    }
+
+    /// Flat encoding for a gather: counts, deepest, then the offender if any.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut v = vec![self.through as f64, self.outside as f64, self.deepest_m];
+        if let Some(w) = &self.worst {
+            v.push(f64::from_bits(w.id));
+            v.push(w.depth_m);
+            v.extend_from_slice(&w.face.encode());
+            v.extend_from_slice(&w.pos);
+        }
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    /// The inverse of [`Self::encode`] for a `dim`-dimensional scene.
+    pub fn decode(bytes: &[u8], dim: usize) -> Option<Survey> {
+        let v: Vec<f64> = bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+        let mut s = Survey {
+            through: *v.first()? as usize,
+            outside: *v.get(1)? as usize,
+            deepest_m: *v.get(2)?,
+            ..Survey::default()
+        };
+        if v.len() > 3 {
+            let rest = v.get(3..9 + dim)?;
+            let face = Face::decode(&rest[2..6]);
+            s.worst = Some(Offender {
+                id: rest[0].to_bits(),
+                depth_m: rest[1],
+                face,
+                wall: face.name(dim),
+                pos: rest[6..].to_vec(),
+            });
+        }
+        Some(s)
+    }
+}
+
+/// The first step at which a fluid particle was through a wall.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FirstCrossing {
+    pub step: u64,
+    pub time_s: f64,
+    pub particle: Offender,
+}
+
+/// What `summary.json` reports of a run's containment.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Containment {
+    /// Distinct fluid particles that were through a wall after any step.
+    pub fluid_through_walls: usize,
+    /// Of them, still through at the end.
+    pub fluid_through_walls_at_end: usize,
+    /// Distinct fluid particles that were outside the domain box after any step.
+    pub fluid_outside_domain: usize,
+    /// The deepest fluid centre behind any wall face over the run, in dx (through a wall
+    /// beyond 0.5).
+    pub deepest_behind_face_dx: f64,
+    /// Particle-steps at which the wall guard limited a fluid particle's normal velocity
+    /// (`eisph_physics::stages::pressure_acceleration`), and the largest count in one step.
+    pub wall_guard_activations: u64,
+    pub wall_guard_max_per_step: usize,
+    pub first_through_wall: Option<FirstCrossing>,
+}
+
+/// A rank's running record of containment: its own ids, the combined figures.
+#[derive(Clone, Debug, Default)]
+pub struct Tracker {
+    ever_through: BTreeSet<u64>,
+    ever_outside: BTreeSet<u64>,
+    /// Combined over ranks: at the last step, deepest so far, the first crossing.
+    pub last: Survey,
+    pub deepest_m: f64,
+    pub first: Option<FirstCrossing>,
+    pub guarded: u64,
+    pub guarded_max: usize,
+}
+
+impl Tracker {
+    /// Notes this rank's `local` survey and the `combined` one of all ranks after `step`;
+    /// true when this is the first step with a particle through a wall.
+    pub fn record(&mut self, step: u64, time: f64, local: &Survey, combined: Survey, guarded: usize) -> bool {
+        self.guarded += guarded as u64;
+        self.guarded_max = self.guarded_max.max(guarded);
+        self.ever_through.extend(&local.ids_through);
+        self.ever_outside.extend(&local.ids_outside);
+        self.deepest_m = self.deepest_m.max(combined.deepest_m);
+        let first = self.first.is_none() && combined.worst.is_some();
+        if first && let Some(particle) = combined.worst.clone() {
+            self.first = Some(FirstCrossing { step, time_s: time, particle });
+        }
+        self.last = combined;
+        first
+    }
+
+    /// This rank's ids ever through a wall and outside the domain, for a gather.
+    pub fn encode_ids(&self) -> Vec<u8> {
+        let mut v = vec![self.ever_through.len() as u64];
+        v.extend(&self.ever_through);
+        v.extend(&self.ever_outside);
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    /// The summary from every rank's [`Self::encode_ids`] (a particle that crossed on two
+    /// ranks counts once).
+    pub fn summary(&self, parts: &[Vec<u8>], dx: f64) -> Option<Containment> {
+        let (mut through, mut outside) = (BTreeSet::<u64>::new(), BTreeSet::<u64>::new());
+        for p in parts {
+            let v: Vec<u64> = p.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+            let n = *v.first()? as usize;
+            through.extend(v.get(1..1 + n)?);
+            outside.extend(v.get(1 + n..)?);
+        }
+        Some(Containment {
+            fluid_through_walls: through.len(),
+            fluid_through_walls_at_end: self.last.through,
+            fluid_outside_domain: outside.len(),
+            deepest_behind_face_dx: self.deepest_m / dx,
+            wall_guard_activations: self.guarded,
+            wall_guard_max_per_step: self.guarded_max,
+            first_through_wall: self.first.clone(),
+        })
+    }
+}
+
+impl fmt::Display for Offender {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let parts: Vec<String> = self.pos.iter().map(|v| format!("{v:.4}")).collect();
+        write!(
+            f,
+            "fluid particle id {} at x = [{}], {:.4} m behind the {}",
+            self.id,
+            parts.join(", "),
+            self.depth_m,
+            self.wall
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn walls() -> Walls<2> {
+        Walls {
+            dx: 0.01,
+            tanks: vec![Aabb { min: Vector([0.0, 0.0]), max: Vector([0.73, 0.438]) }],
+            obstacles: vec![Aabb { min: Vector([0.4, 0.0]), max: Vector([0.5, 0.1]) }],
+            domain: Domain { lo: Vector([-0.1, -0.1]), hi: Vector([0.83, 0.6]) },
+        }
+    }
+
+    #[test]
+    fn wall_layers_are_dx_half_behind_the_shipped_tank_faces() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/dam_break_2d.toml");
+        let scene = Scene::load(&path).expect("shipped case");
+        let dx = scene.simulation.dx_m;
+        let domain = Domain { lo: Vector([-1.0, -1.0]), hi: Vector([2.0, 2.0]) };
+        let walls = Walls::<2>::new(&scene, domain);
+        let at = |x: f64, z: f64| walls.through_wall(Vector([x, z]));
+        assert_eq!(at(0.1, 0.1), None);
+        assert_eq!(at(-0.49 * dx, 0.1), None, "in front of the wall layer");
+        assert_eq!(at(0.1, 0.5), None, "above the tank is open");
+        let (d, face) = at(-0.75 * dx, 0.1).expect("behind the x-min wall layer");
+        assert!((d - 0.75 * dx).abs() < 1e-12 && face == Face::Tank { tank: 0, axis: 0, max: false });
+        assert_eq!(face.name(2), "x-min wall of tank 0");
+        let (_, face) = at(0.73 + 0.6 * dx, 0.1).expect("behind the x-max wall layer");
+        assert_eq!(face.name(2), "x-max wall of tank 0");
+        let (_, face) = at(-0.55 * dx, -2.0 * dx).expect("in the corner, deeper below the floor");
+        assert_eq!(face.name(2), "floor of tank 0");
+        assert!(walls.outside_domain(Vector([0.1, -1.5])) && !walls.outside_domain(Vector([0.1, 0.1])));
+    }
+
+    #[test]
+    fn faces_and_wall_layers() {
+        let w = walls();
+        let dx = 0.01;
+        assert_eq!(w.behind_face(Vector([0.1, 0.1])), None, "inside the tank");
+        let (d, face) = w.behind_face(Vector([-0.3 * dx, 0.1])).expect("behind the x-min face");
+        assert!((d - 0.3 * dx).abs() < 1e-12);
+        assert_eq!(face.name(2), "x-min wall of tank 0");
+        assert_eq!(w.through_wall(Vector([-0.3 * dx, 0.1])), None, "in front of the wall layer");
+        let (_, face) = w.through_wall(Vector([0.73 + 0.6 * dx, 0.1])).expect("past the x-max wall layer");
+        assert_eq!(face.name(2), "x-max wall of tank 0");
+        let (_, face) = w.through_wall(Vector([0.3, -0.6 * dx])).expect("past the floor's wall layer");
+        assert_eq!(face.name(2), "floor of tank 0");
+        assert_eq!(w.behind_face(Vector([0.8, 0.5])), None, "over the rim, not through the wall");
+        let (d, face) = w.behind_face(Vector([0.45, 0.05])).expect("inside the obstacle");
+        assert_eq!(face, Face::Obstacle(0));
+        assert!((d - 0.05).abs() < 1e-12);
+    }
+
+    fn fluid(points: &[(u64, [f64; 2])]) -> Particles<2> {
+        let mut ps = Particles::<2>::default();
+        for &(id, x) in points {
+            ps.push(eisph_physics::Particle {
+                id,
+                kind: Kind::Fluid,
+                pos: Vector(x),
+                vel: Vector::ZERO,
+                rho: 1000.0,
+                p: 0.0,
+                parent: id,
+            });
+        }
+        ps
+    }
+
+    #[test]
+    fn surveys_combine_to_the_same_offender_in_any_order() {
+        let w = walls();
+        let points = [(7u64, [0.1, 0.1]), (5, [0.3, -0.02]), (3, [-0.02, 0.1]), (9, [0.3, -0.5])];
+        let all = fluid(&points);
+        let whole = w.survey(&all, all.len());
+        assert_eq!((whole.through, whole.outside), (3, 1));
+        assert_eq!(whole.worst.as_ref().map(|o| o.id), Some(9));
+        // ids 3 and 5 are equally deep: the lower id is reported, whoever surveys it
+        let shallow = fluid(&points[..3]);
+        assert_eq!(w.survey(&shallow, 3).worst.map(|o| o.id), Some(3));
+        let (a, b) = (fluid(&points[..2]), fluid(&points[2..]));
+        for (first, second) in [(&a, &b), (&b, &a)] {
+            let mut s = w.survey(first, first.len());
+            let other = Survey::decode(&w.survey(second, second.len()).encode(), 2).expect("decodes");
+            s.combine(other);
+            assert_eq!(
+                (s.through, s.outside, s.deepest_m, &s.worst),
+                (whole.through, whole.outside, whole.deepest_m, &whole.worst)
+            );
+        }
+    }
+}
