@@ -84,6 +84,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         sweeps: 1,
         pressure: eisph_physics::solver::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
+        wall_damping: 0.1,
         allow_negative_pressure: false,
         lattice_normalisation: true,
         ghost_surface: true,
@@ -192,7 +193,7 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
         ),
         (
             "pressure_sweep",
-            timed(&mut group, "pressure_sweep", || time(|| solver.pressure_sweep(&mut Local, g).expect(stable))),
+            timed(&mut group, "pressure_sweep", || time(|| solver.pressure_sweep(&mut Local, g, dt).expect(stable))),
         ),
         (
             "correct",

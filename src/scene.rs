@@ -175,6 +175,10 @@ pub struct Pressure {
     pub solver: PressureSolver,
     #[serde(default)]
     pub wall: WallPressure,
+    /// θ, extrapolated walls: the share of a fluid particle's velocity normal to a wall
+    /// that the wall pressure takes away per step.
+    #[serde(default = "default_wall_damping")]
+    pub wall_damping: f64,
     #[serde(default = "default_alpha")]
     pub alpha: f64,
     #[serde(default = "default_beta")]
@@ -227,6 +231,10 @@ fn default_acoustic_cfl() -> f64 {
     0.2
 }
 
+fn default_wall_damping() -> f64 {
+    0.1
+}
+
 fn default_alpha() -> f64 {
     2.0e-5
 }
@@ -244,6 +252,7 @@ impl Default for Pressure {
         Self {
             solver: PressureSolver::default(),
             wall: WallPressure::default(),
+            wall_damping: default_wall_damping(),
             alpha: default_alpha(),
             beta: default_beta(),
             sweeps: default_sweeps(),
@@ -467,6 +476,12 @@ impl Scene {
         non_negative("pressure.alpha", p.alpha)?;
         if !(0.0..=1.0).contains(&p.alpha) {
             return Err(invalid("pressure.alpha", format!("{} is outside 0 … 1", p.alpha)));
+        }
+        if !(0.0..=1.0).contains(&p.wall_damping) {
+            return Err(invalid(
+                "pressure.wall_damping",
+                format!("{} is outside 0 … 1 (a share of the normal velocity)", p.wall_damping),
+            ));
         }
         if !(0.0..1.0).contains(&p.beta) {
             return Err(invalid("pressure.beta", format!("{} is outside 0 … 1 (a fraction of ρ0)", p.beta)));

@@ -46,6 +46,7 @@ pub fn params(scene: &Scene) -> Params {
             },
         },
         wall_pressure: p.wall,
+        wall_damping: p.wall_damping,
         allow_negative_pressure: p.negative_pressure == NegativePressure::Allow,
         lattice_normalisation: p.lattice_normalisation,
         ghost_surface: p.ghost_surface,

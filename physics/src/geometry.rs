@@ -136,7 +136,9 @@ impl<const D: usize> Builder<D> {
     }
 
     /// The walls of a tank whose inner faces are `b`: bottom and sides, open at the top
-    /// (walls rise to `b.max` on the vertical axis), `layers` particles thick.
+    /// (walls rise to `b.max` on the vertical axis), `layers` particles thick. The top row
+    /// of each side wall is wall particles across its thickness: splashes over the rim
+    /// land on a surface, not among dummies.
     pub fn tank(&mut self, b: &Aabb<D>) -> Result<usize, GeometryError> {
         let n = b.lattice_dims(self.dx)?;
         let l = self.layers as i64;
@@ -165,7 +167,9 @@ impl<const D: usize> Builder<D> {
                 return;
             }
             let x = s.site(b, k);
-            if depth == 1 {
+            // the top row of a side wall is its rim, a surface water can land on
+            let rim = k[D - 1] == n[D - 1] - 1;
+            if depth == 1 || rim {
                 s.push(id, Kind::Wall, x, id);
             } else {
                 let mut pk = k;
@@ -244,8 +248,8 @@ mod tests {
         assert_eq!(by_id.len(), ps.len(), "ids are unique");
         let c = ps.count_by_kind();
         assert_eq!(c[Kind::Fluid as usize], 9);
-        // wall layer: bottom 10 + 2 corners, sides 5 each
-        assert_eq!(c[Kind::Wall as usize], 12 + 10);
+        // wall layer: bottom 10 + 2 corners, sides 5 each, and the two dummies of each rim
+        assert_eq!(c[Kind::Wall as usize], 12 + 10 + 4);
         for i in 0..ps.len() {
             let x = ps.pos[i];
             match ps.kind[i] {
@@ -253,6 +257,8 @@ mod tests {
                 Kind::Wall => {
                     assert!(!tank.contains(x));
                     assert_eq!(ps.parent[i], ps.id[i]);
+                    let layer = (0..2).any(|k| (x[k] - tank.min[k]).abs() < dx || (x[k] - tank.max[k]).abs() < dx);
+                    assert!(layer || x[1] > 0.5 - dx, "wall particles line the faces and the rims: {x:?}");
                 }
                 Kind::Dummy => {
                     let j = by_id[&ps.parent[i]];

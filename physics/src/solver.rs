@@ -88,6 +88,8 @@ pub struct Params {
     pub sweeps: usize,
     pub pressure: PressureModel,
     pub wall_pressure: WallPressure,
+    /// θ of extrapolated walls ([`stages::mirror_acceleration`]).
+    pub wall_damping: f64,
     pub allow_negative_pressure: bool,
     /// Normalise W, ∇W and the Laplacian on the rest lattice ([`crate::lattice`]).
     pub lattice_normalisation: bool,
@@ -132,6 +134,7 @@ impl Params {
             allow_negative_pressure: self.allow_negative_pressure,
             wall_pressure: self.wall_pressure,
             wall_gap: 0.5 * self.dx,
+            wall_damping: self.wall_damping,
         }
     }
 
@@ -302,6 +305,12 @@ pub struct StepStats {
     /// Fluid particles of all subdomains whose normal velocity the wall guard limited
     /// ([`stages::pressure_acceleration`]).
     pub guarded: usize,
+    /// Of this subdomain's, the id of the one whose normal speed it cut most (not reduced
+    /// over subdomains: for single-subdomain diagnostics).
+    pub guarded_most: Option<u64>,
+    /// The largest pressure change of any particle in the step's last Jacobi sweep [Pa]
+    /// (EISPH: how far the sweeps are from converged; ISPH: its first sweep; WCSPH: 0).
+    pub sweep_change: f64,
 }
 
 /// The figures of the fluid particles a step has advanced, and the first that went
@@ -382,6 +391,13 @@ pub struct Solver<const D: usize> {
     solve_iterations: u64,
     /// WCSPH: ρ has been set from the initial pressure (it is a state variable there).
     wcsph_ready: bool,
+    /// max |Δp| of the owned particles in the last Jacobi sweep [Pa].
+    sweep_change: f64,
+}
+
+/// max_i |new_i − old_i| over `old`'s entries.
+fn largest_change(old: &[f64], new: &[f64]) -> f64 {
+    old.iter().zip(new).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max)
 }
 
 /// Fills the halo part of a stage's output from its border part (through the neighbours).
@@ -520,6 +536,7 @@ impl<const D: usize> Solver<D> {
             last_solve: SolveReport::default(),
             solve_iterations: 0,
             wcsph_ready: false,
+            sweep_change: 0.0,
         }
     }
 
@@ -615,7 +632,7 @@ impl<const D: usize> Solver<D> {
                 self.density_predict(ex, g, dt)?;
                 self.source_sweep(ex, g, dt)?;
                 for _ in 1..self.params.sweeps.max(1) {
-                    self.pressure_sweep(ex, g)?;
+                    self.pressure_sweep(ex, g, dt)?;
                 }
                 self.correct(dt)?
             }
@@ -631,9 +648,10 @@ impl<const D: usize> Solver<D> {
                 self.wcsph_advance(ex, &w, g, dt)?
             }
         };
-        let mut extremes = [stats.max_speed, stats.max_accel];
+        stats.sweep_change = if self.params.wcsph().is_some() { 0.0 } else { self.sweep_change };
+        let mut extremes = [stats.max_speed, stats.max_accel, stats.sweep_change];
         ex.max(&mut extremes).map_err(|m| self.exchange_error(m))?;
-        [stats.max_speed, stats.max_accel] = extremes;
+        [stats.max_speed, stats.max_accel, stats.sweep_change] = extremes;
         self.time += dt;
         self.steps += 1;
         self.dt_next = self.params.dt_for(stats.max_speed, stats.max_accel);
@@ -724,6 +742,7 @@ impl<const D: usize> Solver<D> {
         let c = self.consts;
         let run =
             StageRun { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
+        let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
         let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
         let vel_star = &self.scratch.vel_star;
@@ -738,19 +757,21 @@ impl<const D: usize> Solver<D> {
             &|b, out| stages::source_sweep(&c, b, kind, pos, vel_star, rho, p, parent, g, dt, out),
             exchange,
         );
+        self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
         std::mem::swap(&mut ps.p, &mut self.scratch.p_next);
         r.map_err(|m| self.exchange_error(m))
     }
 
     /// Stage 4 after the first sweep: p → p_next for owned particles, the halo's p_next
     /// from the neighbours, then swap.
-    pub fn pressure_sweep(&mut self, ex: &mut dyn Exchange<D>, g: Vector<D>) -> Result<(), SolverError> {
+    pub fn pressure_sweep(&mut self, ex: &mut dyn Exchange<D>, g: Vector<D>, dt: f64) -> Result<(), SolverError> {
         let c = self.consts;
         let run =
             StageRun { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
+        let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
         let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
-        let source = &self.scratch.source;
+        let (vel_star, source) = (&self.scratch.vel_star[..], &self.scratch.source[..]);
         let halo = ex.has_halo();
         let mut x = |b: &mut [f64], h: &mut [f64]| ex.exchange_f64(Field::Pressure, b, h);
         let exchange: Option<HaloFill<'_, &mut [f64]>> = if halo { Some(&mut x) } else { None };
@@ -758,9 +779,12 @@ impl<const D: usize> Solver<D> {
             "pressure_sweep",
             blocks,
             &mut self.scratch.p_next[..],
-            &|b, out: &mut [f64]| stages::pressure_sweep(&c, b, kind, pos, rho, p, source, parent, g, out),
+            &|b, out: &mut [f64]| {
+                stages::pressure_sweep(&c, b, kind, pos, rho, p, (vel_star, source), parent, g, dt, out)
+            },
             exchange,
         );
+        self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
         std::mem::swap(&mut ps.p, &mut self.scratch.p_next);
         r.map_err(|m| self.exchange_error(m))
     }
@@ -787,11 +811,18 @@ impl<const D: usize> Solver<D> {
         let ps = &mut self.sub.particles;
         let (vs, acc, guard) = (&self.scratch.vel_star, &self.scratch.acc, &self.scratch.guard);
         let mut tally = Tally::new(dt);
+        let mut most = 0.0;
         for i in 0..n {
             if ps.kind[i] != Kind::Fluid {
                 continue;
             }
-            tally.stats.guarded += usize::from(guard[i] > 0.0);
+            if guard[i] > 0.0 {
+                tally.stats.guarded += 1;
+                if guard[i] > most {
+                    most = guard[i];
+                    tally.stats.guarded_most = Some(ps.id[i]);
+                }
+            }
             let u = vs[i] + acc[i] * dt;
             let a = (u - ps.vel[i]) * (1.0 / dt);
             ps.vel[i] = u;

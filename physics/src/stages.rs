@@ -85,6 +85,9 @@ pub struct Constants {
     pub wall_pressure: WallPressure,
     /// dx/2: how close a fluid centre may come to the wall particle layer (the wall face).
     pub wall_gap: f64,
+    /// θ: the share of a fluid particle's velocity normal to a wall that the extrapolated
+    /// wall pressure takes away per step ([`mirror_acceleration`]).
+    pub wall_damping: f64,
 }
 
 impl Constants {
@@ -186,8 +189,30 @@ fn dummy_pressure<const D: usize>(
     if p[w] != 0.0 { c.clamp(p[w] + c.rho0 * g.dot(pos[i] - pos[w])) } else { 0.0 }
 }
 
+/// The acceleration a fluid particle moving at `u_star` has against the wall whose
+/// direction is `into_wall` (unit, or zero without boundary neighbours), in the boundary
+/// condition of extrapolated walls: g + θ m ((u* − Δt g)·m)/Δt. The projection would remove
+/// the whole normal velocity, ∂p/∂n = ρ0 u*·n/Δt, but at the particle, dx from the wall,
+/// that over-constrains a flow that turns or lifts off there (Marrone: sensor bias
+/// −0.25 ρgH with θ = 1); θ = 0 (Adami's hydrostatic condition alone) lets still water
+/// ring at the walls (hydrostatic_2d at dx = 0.05, C = 0.053: pressure noise 5.5 % of
+/// ρ0 g H, against 0.27 % with θ = 0.1).
+#[inline]
+pub fn mirror_acceleration<const D: usize>(
+    c: &Constants,
+    into_wall: Vector<D>,
+    u_star: Vector<D>,
+    g: Vector<D>,
+    dt: f64,
+) -> Vector<D> {
+    let normal_speed = (u_star - g * dt).dot(into_wall);
+    g + into_wall * (c.wall_damping * normal_speed / dt)
+}
+
 /// The pressure of wall particle `li` of the block extrapolated from its fluid neighbours'
-/// pressures `p` (the previous sweep) [Adami et al. 2012, eq. 27]; 0 when it has none.
+/// pressures `p` (the previous sweep) [Adami et al. 2012, eq. 27], with each fluid
+/// particle's [`mirror_acceleration`] towards the wall; 0 when it has none.
+#[allow(clippy::too_many_arguments)]
 #[inline]
 fn extrapolated_wall_pressure<const D: usize>(
     c: &Constants,
@@ -196,17 +221,21 @@ fn extrapolated_wall_pressure<const D: usize>(
     kind: &[Kind],
     pos: &[Vector<D>],
     p: &[f64],
+    vel_star: &[Vector<D>],
     g: Vector<D>,
+    dt: f64,
 ) -> f64 {
     let xw = pos[nb.range().start + li];
+    let into_wall = -wall_normal(c, nb, li, kind, pos);
     let (mut sum_w, mut sum_wp) = (0.0, 0.0);
     for &j in nb.of(li) {
         let j = j as usize;
         if kind[j] == Kind::Fluid {
             let r = xw - pos[j];
             let w = c.kernel.w(r.norm());
+            let a = mirror_acceleration(c, into_wall, vel_star[j], g, dt);
             sum_w += w;
-            sum_wp += w * (p[j] + c.rho0 * g.dot(r)); // [Adami 2012 eq. 27]
+            sum_wp += w * (p[j] + c.rho0 * a.dot(r)); // [Adami 2012 eq. 27]
         }
     }
     if sum_w > 0.0 { c.clamp(sum_wp / sum_w) } else { 0.0 }
@@ -214,34 +243,53 @@ fn extrapolated_wall_pressure<const D: usize>(
 
 /// One Jacobi update from the neighbour sums [O17 eq. 6].
 #[inline]
-fn jacobi(c: &Constants, sums: &RowSums, source: f64, wet: bool) -> f64 {
+fn jacobi<const D: usize>(c: &Constants, sums: &RowSums<D>, source: f64, wet: bool) -> f64 {
     let denominator = sums.a.max(c.a0) - sums.mirrored;
     if wet && denominator > 0.0 { c.clamp((sums.ap - source) / denominator) } else { 0.0 }
 }
 
 /// The neighbour sums of one row of the pressure equation.
-#[derive(Clone, Copy, Default)]
-struct RowSums {
+#[derive(Clone, Copy)]
+struct RowSums<const D: usize> {
     /// Σ_j a_ij over every neighbour (the ghost surface compares it with A0).
     a: f64,
     /// Σ_j a_ij p̃_j.
     ap: f64,
-    /// Σ_b a_ib over boundary neighbours that mirror particle i (moved to the left side).
+    /// Σ_b a_ib over boundary neighbours that mirror particle i (moved to the left side),
+    /// Σ_b a_ib (x_b − x_i), and Σ_b ∇W_ib (towards the wall).
     mirrored: f64,
+    offset: Vector<D>,
+    towards_wall: Vector<D>,
 }
 
-impl RowSums {
-    /// Adds neighbour j of row i: r = x_i − x_j. With extrapolated walls a fluid row sees a
-    /// wall or dummy neighbour b as p̃_b = p_i + ρ0 g·(x_b − x_i), the Neumann condition
-    /// ∂p/∂n = ρ0 g·n that the extrapolation imposes, taken implicitly in p_i.
+impl<const D: usize> RowSums<D> {
+    fn new() -> Self {
+        Self { a: 0.0, ap: 0.0, mirrored: 0.0, offset: Vector::ZERO, towards_wall: Vector::ZERO }
+    }
+
+    /// Adds neighbour j of row i: r = x_i − x_j, F(|r|). With extrapolated walls a fluid
+    /// row sees a wall or dummy neighbour b as p̃_b = p_i + ρ0 a_i·(x_b − x_i), the Neumann
+    /// condition ∂p/∂n = ρ0 a_i·n that the extrapolation stands for, taken implicitly in
+    /// p_i; a_i, the particle's [`mirror_acceleration`], is added by [`Self::finish`].
     #[inline]
-    fn add<const D: usize>(&mut self, c: &Constants, a: f64, p_j: f64, mirror: bool, r: Vector<D>, g: Vector<D>) {
+    fn add(&mut self, a: f64, p_j: f64, mirror: bool, r: Vector<D>, f: f64) {
         self.a += a;
         if mirror {
             self.mirrored += a;
-            self.ap += a * c.rho0 * g.dot(-r);
+            self.offset -= r * a;
+            self.towards_wall += r * f;
         } else {
             self.ap += a * p_j;
+        }
+    }
+
+    /// Adds the mirrored neighbours' ρ0 a_i·Σ_b a_ib (x_b − x_i) for a particle at `u_star`.
+    #[inline]
+    fn finish(&mut self, c: &Constants, u_star: Vector<D>, g: Vector<D>, dt: f64) {
+        if self.mirrored > 0.0 {
+            let n = self.towards_wall.norm();
+            let into_wall = if n > 0.0 { self.towards_wall * (1.0 / n) } else { Vector::ZERO };
+            self.ap += c.rho0 * mirror_acceleration(c, into_wall, u_star, g, dt).dot(self.offset);
         }
     }
 }
@@ -301,7 +349,7 @@ pub fn source_sweep<const D: usize>(
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
-        let mut sums = RowSums::default();
+        let mut sums = RowSums::new();
         let mut wet = false;
         match kind[i] {
             Kind::Dummy => {
@@ -319,12 +367,13 @@ pub fn source_sweep<const D: usize>(
                     let f = k.f(r2.sqrt());
                     div += c.mass * (vel_star[j] - ui).dot(r * f);
                     let mirror = mirror_walls && kind[j] != Kind::Fluid;
-                    sums.add(c, c.laplacian_weight(r2, f), p[j], mirror, r, gravity);
+                    sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
                 }
+                sums.finish(c, ui, gravity, dt);
             }
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 source_out[li] = 0.0;
-                p_out[li] = extrapolated_wall_pressure(c, nb, li, kind, pos, p, gravity);
+                p_out[li] = extrapolated_wall_pressure(c, nb, li, kind, pos, p, vel_star, gravity, dt);
                 continue;
             }
             Kind::Wall => {
@@ -338,7 +387,7 @@ pub fn source_sweep<const D: usize>(
                         div += c.mass * vel_star[j].dot(n) * n.dot(r * f);
                         wet = true;
                     }
-                    sums.add(c, c.laplacian_weight(r2, f), p[j], false, r, gravity);
+                    sums.add(c.laplacian_weight(r2, f), p[j], false, r, f);
                 }
             }
         }
@@ -357,9 +406,10 @@ pub fn pressure_sweep<const D: usize>(
     pos: &[Vector<D>],
     rho: &[f64],
     p: &[f64],
-    source: &[f64],
+    (vel_star, source): (&[Vector<D>], &[f64]),
     parent_index: &[u32],
     gravity: Vector<D>,
+    dt: f64,
     out: &mut [f64],
 ) {
     let k = &c.kernel;
@@ -369,21 +419,23 @@ pub fn pressure_sweep<const D: usize>(
             Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity),
             Kind::Fluid if c.free_surface(rho[i]) => 0.0,
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
-                extrapolated_wall_pressure(c, nb, li, kind, pos, p, gravity)
+                extrapolated_wall_pressure(c, nb, li, kind, pos, p, vel_star, gravity, dt)
             }
             _ => {
                 let xi = pos[i];
-                let mut sums = RowSums::default();
+                let mut sums = RowSums::new();
                 let fluid = kind[i] == Kind::Fluid;
                 let mut wet = fluid;
                 for &j in nb.of(li) {
                     let j = j as usize;
                     let r = xi - pos[j];
                     let r2 = r.norm2();
+                    let f = k.f(r2.sqrt());
                     let mirror = fluid && mirror_walls && kind[j] != Kind::Fluid;
-                    sums.add(c, c.laplacian_weight(r2, k.f(r2.sqrt())), p[j], mirror, r, gravity);
+                    sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
                     wet |= kind[j] == Kind::Fluid;
                 }
+                sums.finish(c, vel_star[i], gravity, dt);
                 jacobi(c, &sums, source[i], wet)
             }
         };

@@ -219,7 +219,7 @@ fn squeezed_pressure<const D: usize>(
     });
     assert!(expected_sign != 0.0);
     for _ in 1..sweeps {
-        s.pressure_sweep(&mut Local, g).expect("local");
+        s.pressure_sweep(&mut Local, g, dt).expect("local");
     }
     let ps = s.particles();
     let mut last = (f64::INFINITY, f64::NEG_INFINITY);

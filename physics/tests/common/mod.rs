@@ -31,6 +31,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         sweeps: 1,
         pressure: eisph_physics::solver::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
+        wall_damping: 0.1,
         allow_negative_pressure: false,
         lattice_normalisation: normalise,
         ghost_surface: false,
