@@ -70,10 +70,25 @@ pub fn axis_name(axis: usize, dim: usize) -> &'static str {
     }
 }
 
+/// Where a fluid centre is with respect to the walls.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Place {
+    Inside,
+    /// `depth` [m] behind `face`.
+    Behind {
+        depth: f64,
+        face: Face,
+    },
+    /// Outside a tank beyond its side wall, below the rim: it went over the wall.
+    Beyond,
+}
+
 /// The scene's walls and domain box, for containment checks.
 #[derive(Clone, Debug)]
 pub struct Walls<const D: usize> {
     dx: f64,
+    /// How thick the walls are: boundary layers × dx.
+    thickness: f64,
     /// Inner faces of the tanks.
     tanks: Vec<Aabb<D>>,
     obstacles: Vec<Aabb<D>>,
@@ -108,33 +123,47 @@ pub struct Survey {
     pub deepest_m: f64,
     /// The deepest particle through a wall (lowest id on ties).
     pub worst: Option<Offender>,
-    /// Ids of the particles through a wall and of those outside the domain (this
+    /// Fluid centres outside a tank beyond its side walls, below the rim: they went over.
+    pub over: usize,
+    /// Ids of the particles through a wall, outside the domain and over a wall (this
     /// subdomain's; not part of [`Self::encode`]).
     pub ids_through: Vec<u64>,
     pub ids_outside: Vec<u64>,
+    pub ids_over: Vec<u64>,
 }
 
 impl<const D: usize> Walls<D> {
     pub fn new(scene: &Scene, domain: Domain<D>) -> Self {
         let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
+        let dx = scene.simulation.dx_m;
+        let layers = eisph_physics::geometry::wall_layers(crate::setup::params(scene).kernel(D).support(), dx);
         Self {
-            dx: scene.simulation.dx_m,
+            dx,
+            thickness: layers as f64 * dx,
             tanks: walls(WallKind::Tank).collect(),
             obstacles: walls(WallKind::Obstacle).collect(),
             domain,
         }
     }
 
-    /// How far the centre `x` is behind a wall face [m], and which face: if it is outside
-    /// every tank (below its rim), the nearest tank's deepest face; else the obstacle it is
-    /// deepest in. `None` when it is in front of every face.
-    pub fn behind_face(&self, x: Vector<D>) -> Option<(f64, Face)> {
+    /// Where the centre `x` is: inside (in front of every face), behind a wall face —
+    /// if it is outside every tank (below its rim), the nearest tank's deepest face; else
+    /// the obstacle it is deepest in — or beyond a tank's side wall, farther out than the
+    /// wall is thick: there it came over the rim (a centre crossing the wall would have
+    /// been inside it, checked every step, first).
+    pub fn locate(&self, x: Vector<D>) -> Place {
         let mut nearest: Option<(f64, Face)> = None;
+        let mut beyond = false;
         for (tank, b) in self.tanks.iter().enumerate() {
             let mut deepest = (b.min[D - 1] - x[D - 1], Face::Tank { tank, axis: D - 1, max: false });
-            if x[D - 1] <= b.max[D - 1] {
+            let mut side = f64::NEG_INFINITY;
+            let below_rim = b.max[D - 1] - x[D - 1];
+            if below_rim >= 0.0 {
                 for axis in 0..D - 1 {
                     for (depth, max) in [(b.min[axis] - x[axis], false), (x[axis] - b.max[axis], true)] {
+                        side = side.max(depth);
+                        // in a side wall: behind its inner face or below its rim, the nearer
+                        let depth = depth.min(below_rim);
                         if depth > deepest.0 {
                             deepest = (depth, Face::Tank { tank, axis, max });
                         }
@@ -143,14 +172,22 @@ impl<const D: usize> Walls<D> {
             }
             if deepest.0 <= 0.0 {
                 nearest = None;
+                beyond = false;
                 break;
+            }
+            if side > self.thickness {
+                beyond = true;
+                continue;
             }
             if nearest.is_none_or(|n| deepest.0 < n.0) {
                 nearest = Some(deepest);
             }
         }
-        if nearest.is_some() {
-            return nearest;
+        if let Some((depth, face)) = nearest {
+            return Place::Behind { depth, face };
+        }
+        if beyond {
+            return Place::Beyond;
         }
         let mut deepest: Option<(f64, Face)> = None;
         for (o, b) in self.obstacles.iter().enumerate() {
@@ -159,7 +196,18 @@ impl<const D: usize> Walls<D> {
                 deepest = Some((depth, Face::Obstacle(o)));
             }
         }
-        deepest
+        match deepest {
+            Some((depth, face)) => Place::Behind { depth, face },
+            None => Place::Inside,
+        }
+    }
+
+    /// How far the centre `x` is behind a wall face [m], and which face ([`Self::locate`]).
+    pub fn behind_face(&self, x: Vector<D>) -> Option<(f64, Face)> {
+        match self.locate(x) {
+            Place::Behind { depth, face } => Some((depth, face)),
+            _ => None,
+        }
     }
 
     /// How far beyond the wall layer (dx/2 behind the face) `x` is, and the face, if it is.
@@ -184,7 +232,15 @@ impl<const D: usize> Walls<D> {
                 s.outside += 1;
                 s.ids_outside.push(ps.id[i]);
             }
-            let Some((depth, face)) = self.behind_face(x) else { continue };
+            let (depth, face) = match self.locate(x) {
+                Place::Inside => continue,
+                Place::Beyond => {
+                    s.over += 1;
+                    s.ids_over.push(ps.id[i]);
+                    continue;
+                }
+                Place::Behind { depth, face } => (depth, face),
+            };
             s.deepest_m = s.deepest_m.max(depth);
             if depth <= 0.5 * self.dx {
                 continue;
@@ -207,6 +263,7 @@ impl Survey {
     pub fn combine(&mut self, other: Survey) {
         self.through += other.through;
         self.outside += other.outside;
+        self.over += other.over;
         self.deepest_m = self.deepest_m.max(other.deepest_m);
         if let Some(o) = other.worst {
             let worse =
@@ -219,7 +276,7 @@ impl Survey {
 
     /// Flat encoding for a gather: counts, deepest, then the offender if any.
     pub fn encode(&self) -> Vec<u8> {
-        let mut v = vec![self.through as f64, self.outside as f64, self.deepest_m];
+        let mut v = vec![self.through as f64, self.outside as f64, self.over as f64, self.deepest_m];
         if let Some(w) = &self.worst {
             v.push(f64::from_bits(w.id));
             v.push(w.depth_m);
@@ -235,11 +292,12 @@ impl Survey {
         let mut s = Survey {
             through: *v.first()? as usize,
             outside: *v.get(1)? as usize,
-            deepest_m: *v.get(2)?,
+            over: *v.get(2)? as usize,
+            deepest_m: *v.get(3)?,
             ..Survey::default()
         };
-        if v.len() > 3 {
-            let rest = v.get(3..9 + dim)?;
+        if v.len() > 4 {
+            let rest = v.get(4..10 + dim)?;
             let face = Face::decode(&rest[2..6]);
             s.worst = Some(Offender {
                 id: rest[0].to_bits(),
@@ -270,6 +328,9 @@ pub struct Containment {
     pub fluid_through_walls_at_end: usize,
     /// Distinct fluid particles that were outside the domain box after any step.
     pub fluid_outside_domain: usize,
+    /// Distinct fluid particles that went over a tank's side wall (outside it, farther
+    /// than the wall is thick, below the rim) after any step.
+    pub fluid_over_walls: usize,
     /// The deepest fluid centre behind any wall face over the run, in dx (through a wall
     /// beyond 0.5).
     pub deepest_behind_face_dx: f64,
@@ -285,6 +346,7 @@ pub struct Containment {
 pub struct Tracker {
     ever_through: BTreeSet<u64>,
     ever_outside: BTreeSet<u64>,
+    ever_over: BTreeSet<u64>,
     /// Combined over ranks: at the last step, deepest so far, the first crossing.
     pub last: Survey,
     pub deepest_m: f64,
@@ -301,6 +363,7 @@ impl Tracker {
         self.guarded_max = self.guarded_max.max(guarded);
         self.ever_through.extend(&local.ids_through);
         self.ever_outside.extend(&local.ids_outside);
+        self.ever_over.extend(&local.ids_over);
         self.deepest_m = self.deepest_m.max(combined.deepest_m);
         let first = self.first.is_none() && combined.worst.is_some();
         if first && let Some(particle) = combined.worst.clone() {
@@ -310,28 +373,33 @@ impl Tracker {
         first
     }
 
-    /// This rank's ids ever through a wall and outside the domain, for a gather.
+    /// This rank's ids ever through a wall, outside the domain and over a wall, for a
+    /// gather.
     pub fn encode_ids(&self) -> Vec<u8> {
-        let mut v = vec![self.ever_through.len() as u64];
+        let mut v = vec![self.ever_through.len() as u64, self.ever_outside.len() as u64];
         v.extend(&self.ever_through);
         v.extend(&self.ever_outside);
+        v.extend(&self.ever_over);
         v.iter().flat_map(|x| x.to_le_bytes()).collect()
     }
 
     /// The summary from every rank's [`Self::encode_ids`] (a particle that crossed on two
     /// ranks counts once).
     pub fn summary(&self, parts: &[Vec<u8>], dx: f64) -> Option<Containment> {
-        let (mut through, mut outside) = (BTreeSet::<u64>::new(), BTreeSet::<u64>::new());
+        let (mut through, mut outside, mut over) =
+            (BTreeSet::<u64>::new(), BTreeSet::<u64>::new(), BTreeSet::<u64>::new());
         for p in parts {
             let v: Vec<u64> = p.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
-            let n = *v.first()? as usize;
-            through.extend(v.get(1..1 + n)?);
-            outside.extend(v.get(1 + n..)?);
+            let (n, m) = (*v.first()? as usize, *v.get(1)? as usize);
+            through.extend(v.get(2..2 + n)?);
+            outside.extend(v.get(2 + n..2 + n + m)?);
+            over.extend(v.get(2 + n + m..)?);
         }
         Some(Containment {
             fluid_through_walls: through.len(),
             fluid_through_walls_at_end: self.last.through,
             fluid_outside_domain: outside.len(),
+            fluid_over_walls: over.len(),
             deepest_behind_face_dx: self.deepest_m / dx,
             wall_guard_activations: self.guarded,
             wall_guard_max_per_step: self.guarded_max,
@@ -361,6 +429,7 @@ mod tests {
     fn walls() -> Walls<2> {
         Walls {
             dx: 0.01,
+            thickness: 0.03,
             tanks: vec![Aabb { min: Vector([0.0, 0.0]), max: Vector([0.73, 0.438]) }],
             obstacles: vec![Aabb { min: Vector([0.4, 0.0]), max: Vector([0.5, 0.1]) }],
             domain: Domain { lo: Vector([-0.1, -0.1]), hi: Vector([0.83, 0.6]) },
@@ -402,6 +471,18 @@ mod tests {
         let (_, face) = w.through_wall(Vector([0.3, -0.6 * dx])).expect("past the floor's wall layer");
         assert_eq!(face.name(2), "floor of tank 0");
         assert_eq!(w.behind_face(Vector([0.8, 0.5])), None, "over the rim, not through the wall");
+        let Place::Behind { depth, face } = w.locate(Vector([0.73 + 0.02, 0.3])) else { panic!("in the x-max wall") };
+        assert!((depth - 0.02).abs() < 1e-12 && face == Face::Tank { tank: 0, axis: 0, max: true });
+        assert_eq!(
+            w.locate(Vector([0.73 + 0.05, 0.3])),
+            Place::Beyond,
+            "outside the tank beyond its wall: it went over"
+        );
+        assert!(
+            matches!(w.locate(Vector([0.3, -0.05])), Place::Behind { .. }),
+            "below the floor is through it, however deep"
+        );
+        assert_eq!(w.locate(Vector([0.8, -0.05])), Place::Beyond, "fallen beside the tank, below its floor");
         let (d, face) = w.behind_face(Vector([0.45, 0.05])).expect("inside the obstacle");
         assert_eq!(face, Face::Obstacle(0));
         assert!((d - 0.05).abs() < 1e-12);

@@ -85,7 +85,8 @@ enum Command {
     /// Each variant (every --alpha × every --sweeps value; with --dt-search a bisection of fixed
     /// Δt for each) runs on one subdomain with checks after every step: `finite` (x, u, p, ρ),
     /// `speed` (|u| ≤ 10 √(2 g H), H the fluid height), `wall` (no fluid centre more than dx/2
-    /// behind a tank face or inside an obstacle), `domain` (no fluid outside the domain box) and,
+    /// behind a tank face or inside an obstacle), `domain` (no fluid outside the domain box),
+    /// `guard` (the wall guard held at most 1 % of the fluid at wall faces in the step) and,
     /// with --max-ke, `ke` (KE/(M g H) after settling).
     /// The first failing check stops the run and names the particle, its position, the step
     /// and the time. Each run prints one line: KE/(M g H) at the end and its maximum after
@@ -123,6 +124,10 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// For every failed run, replay it and write the failing particle's neighbourhood
+        /// over this many steps before the failure to failure-<row>.csv in --out.
+        #[arg(long, value_name = "STEPS")]
+        dump_failure: Option<u64>,
         /// Output folder (default: out/<scene name>-stress).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -266,6 +271,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             dt_search,
             bisections,
             threads,
+            dump_failure,
             out,
         } => {
             let scene = Scene::load(&scene)?;
@@ -284,8 +290,14 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 bisections,
                 threads,
                 out: Some(out.clone()),
+                dump_steps: dump_failure,
             };
-            let report = eisph::stress::stress(&scene, &opts, |r| say!("{r}"))?;
+            let report = eisph::stress::stress(
+                &scene,
+                &opts,
+                |r| say!("{r}"),
+                |p| say!("  the failing particle's neighbourhood before the failure: {}", p.display()),
+            )?;
             for s in &report.searches {
                 say!("{s}");
             }

@@ -13,7 +13,10 @@
 //!   obstacle: it has passed the wall particle layer and sits among the wall particles;
 //! - `domain`: no fluid particle outside the scene's domain box (a lost particle);
 //! - `ke` (only when a bound is given): KE / (M g H) after settling stays below it, for
-//!   still water whose slow growth never trips the other checks.
+//!   still water whose slow growth never trips the other checks;
+//! - `guard`: the wall guard (`eisph_physics::stages::pressure_acceleration`) held at most
+//!   [`GUARD_SHARE`] of the fluid at wall faces in the step: beyond that the walls hold the
+//!   fluid by kinematics, not by pressure, and the step is too long for the flow.
 //!
 //! Figures of a run, over t ≥ t_s (the settling time, default the gravity ramp):
 //!
@@ -36,11 +39,11 @@ use crate::containment::Walls;
 use crate::output::{OutputError, write_atomic};
 use crate::scene::{FluidBlock, Scene, TimeStep, WallKind};
 use crate::setup::{self, Domain, SetupError};
-use eisph_physics::{Kind, Particles, Solver, SolverError};
+use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats};
 use rayon::ThreadPool;
 use std::fmt;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use thiserror::Error;
 
@@ -49,6 +52,12 @@ pub const NOISE_INTERVAL: u64 = 100;
 
 /// The speed bound of the `speed` check, in units of √(2 g H).
 pub const SPEED_BOUND: f64 = 10.0;
+
+/// The `guard` check's bound on the share of the fluid the wall guard may hold in one
+/// step. In the shipped dam breaks it holds at most 1–2 particles per step (Marrone:
+/// 0.06 % of the fluid); in dam_break_2d at a/20 (800 fluid particles) 1 at the adaptive
+/// Δt and at fixed Δt = 1.1e-3 s, 10 at 2.5e-3 s, 100 at 7e-3 s.
+pub const GUARD_SHARE: f64 = 0.01;
 
 /// Fluid shallower than this many dx is left out of the pressure noise (the free-surface
 /// rows, where p is clamped and the ghost surface acts).
@@ -107,6 +116,9 @@ pub struct StressOptions {
     pub threads: Option<usize>,
     /// Folder for `stress.csv` and `dt_search.csv` (none: write nothing).
     pub out: Option<PathBuf>,
+    /// For every failed run, replay it and write the failing particle's neighbourhood over
+    /// this many steps before the failure to `failure-<row>.csv` in `out`.
+    pub dump_steps: Option<u64>,
 }
 
 impl StressOptions {
@@ -122,6 +134,7 @@ impl StressOptions {
             bisections: 6,
             threads: None,
             out: None,
+            dump_steps: None,
         }
     }
 
@@ -208,6 +221,7 @@ pub enum Check {
     Wall,
     Domain,
     KineticEnergy,
+    Guard,
 }
 
 impl Check {
@@ -218,6 +232,7 @@ impl Check {
             Check::Wall => "wall",
             Check::Domain => "domain",
             Check::KineticEnergy => "ke",
+            Check::Guard => "guard",
         }
     }
 }
@@ -385,6 +400,7 @@ pub fn stress(
     scene: &Scene,
     opts: &StressOptions,
     mut on_run: impl FnMut(&RunReport),
+    mut on_dump: impl FnMut(&Path),
 ) -> Result<StressReport, StressError> {
     opts.validate()?;
     match scene.simulation.dimension {
@@ -413,6 +429,11 @@ pub fn stress(
                 on_run(&r);
                 report.runs.push(r.clone());
                 write_tables(opts, report)?;
+                if let (Some(n), Some(dir), Some(d)) = (opts.dump_steps, &opts.out, &r.failure) {
+                    let path = dir.join(format!("failure-{}.csv", report.runs.len()));
+                    dump_failure(scene, &r.variant, d, n, pool.as_ref(), &path)?;
+                    on_dump(&path);
+                }
                 Ok(r)
             };
             match opts.dt_search {
@@ -546,6 +567,9 @@ pub fn run_dim<const D: usize>(
         };
         failure = checks.check(solver.particles(), solver.steps(), solver.time()).err();
         if failure.is_none() {
+            failure = checks.guard_check(solver.particles(), &stats, solver.steps(), solver.time());
+        }
+        if failure.is_none() {
             meter.after_step(&solver, stats.kinetic_energy, stats.dt, stats.max_speed);
             failure = limits.max_ke.and_then(|bound| meter.kinetic_check(solver.particles(), bound));
         }
@@ -554,6 +578,91 @@ pub fn run_dim<const D: usize>(
     let figures = meter.finish(solver.particles(), failure.is_none(), through_walls, lost);
     let courant = variant.dt.unwrap_or(figures.dt_max) * courant_per_s(scene);
     Ok((RunReport { variant: *variant, figures, courant, failure }, solver))
+}
+
+/// Replays `variant` of `scene` (deterministic: the same steps as the failed run) and
+/// writes, for the state after each of the `steps` steps before the failure and after the
+/// failing step, the failing particle and every particle within r_c of it to `path`: step,
+/// time, the Δt the next step takes, the largest pressure change of the last sweep of the
+/// step that led there, who (particle or neighbour), id, kind, distance in dx, position,
+/// velocity, p and ρ.
+pub fn dump_failure(
+    scene: &Scene,
+    variant: &Variant,
+    failure: &Diagnosis,
+    steps: u64,
+    pool: Option<&Arc<ThreadPool>>,
+    path: &Path,
+) -> Result<(), StressError> {
+    match scene.simulation.dimension {
+        2 => dump_dim::<2>(scene, variant, failure, steps, pool, path),
+        _ => dump_dim::<3>(scene, variant, failure, steps, pool, path),
+    }
+}
+
+fn dump_dim<const D: usize>(
+    scene: &Scene,
+    variant: &Variant,
+    failure: &Diagnosis,
+    steps: u64,
+    pool: Option<&Arc<ThreadPool>>,
+    path: &Path,
+) -> Result<(), StressError> {
+    let scene = &variant.apply(scene);
+    let (mut solver, _) = setup::solver::<D>(scene)?;
+    if let Some(p) = pool {
+        solver.set_pool(p.clone());
+    }
+    let dx = scene.simulation.dx_m;
+    let support = solver.constants().kernel.support();
+    let axes: Vec<&str> = (0..D).map(|k| crate::containment::axis_name(k, D)).collect();
+    let mut csv = format!(
+        "step,time_s,dt_s,sweep_change_pa,who,id,kind,r_over_dx,{},{},p_pa,rho_kg_m3\n",
+        axes.iter().map(|a| format!("{a}_m")).collect::<Vec<_>>().join(","),
+        axes.iter().map(|a| format!("u{a}_m_s")).collect::<Vec<_>>().join(",")
+    );
+    let first = failure.step.saturating_sub(steps);
+    let mut sweep_change = 0.0;
+    loop {
+        if solver.steps() >= first {
+            let ps = solver.particles();
+            let n = solver.sub.n_owned();
+            let Some(i) = (0..n).find(|&i| ps.id[i] == failure.id) else { break };
+            let xi = ps.pos[i];
+            let mut near: Vec<(f64, usize)> =
+                (0..n).map(|j| ((ps.pos[j] - xi).norm(), j)).filter(|&(r, j)| j == i || r < support).collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(ps.id[a.1].cmp(&ps.id[b.1])));
+            for (r, j) in near {
+                let who = if j == i { "particle" } else { "neighbour" };
+                let x: Vec<String> = ps.pos[j].0.iter().map(|v| format!("{v:.9e}")).collect();
+                let u: Vec<String> = ps.vel[j].0.iter().map(|v| format!("{v:.9e}")).collect();
+                let _ = writeln!(
+                    csv,
+                    "{},{:.9e},{:.6e},{:.6e},{who},{},{},{:.4},{},{},{:.9e},{:.9e}",
+                    solver.steps(),
+                    solver.time(),
+                    solver.next_dt(),
+                    sweep_change,
+                    ps.id[j],
+                    ps.kind[j].name(),
+                    r / dx,
+                    x.join(","),
+                    u.join(","),
+                    ps.p[j],
+                    ps.rho[j]
+                );
+            }
+        }
+        if solver.steps() >= failure.step {
+            break;
+        }
+        match solver.step() {
+            Ok(stats) => sweep_change = stats.sweep_change,
+            Err(_) => break,
+        }
+    }
+    write_atomic(path, csv.as_bytes())?;
+    Ok(())
 }
 
 fn finished<const D: usize>(solver: &Solver<D>, length: Length) -> bool {
@@ -633,6 +742,32 @@ impl<const D: usize> Checks<D> {
             return Err(fail(Check::Domain, i, detail, lost.len()));
         }
         Ok(())
+    }
+
+    /// The `guard` check: the wall guard may hold at most [`GUARD_SHARE`] of the fluid in
+    /// one step (`stats` of the step just taken).
+    fn guard_check(&self, ps: &Particles<D>, stats: &StepStats, step: u64, time: f64) -> Option<Diagnosis> {
+        let fluid = ps.kind.iter().filter(|k| **k == Kind::Fluid).count();
+        if (stats.guarded as f64) <= GUARD_SHARE * fluid as f64 {
+            return None;
+        }
+        let id = stats.guarded_most?;
+        let i = ps.id.iter().position(|&j| j == id)?;
+        Some(Diagnosis {
+            check: Check::Guard,
+            step,
+            time,
+            id,
+            kind: ps.kind[i],
+            pos: ps.pos[i].0.to_vec(),
+            detail: format!(
+                "the wall guard held {} of {fluid} fluid particles ({:.1} %, bound {:.0} %) at wall faces, this one most: the pressure no longer holds the fluid off the walls",
+                stats.guarded,
+                100.0 * stats.guarded as f64 / fluid as f64,
+                100.0 * GUARD_SHARE
+            ),
+            count: stats.guarded,
+        })
     }
 
     /// Fluid particles through a wall and outside the domain.

@@ -49,8 +49,8 @@ fn assert_sound(scene: &Scene, r: &RunReport, solver: &Solver<2>, tank_hi: &[f64
 #[test]
 fn still_water_20000_steps_keeps_its_pressure_and_stays_still() {
     // C = Δt √(2 g H)/dx = 0.026 (Δt = 3.125e-4 s), 6.25 s with a 1 s gravity ramp. Measured:
-    // noise 0.29 % of ρ0 g H at the end, 0.44 % the largest sample after the ramp;
-    // KE/(M g H) 9.4e-6 at the end, 1.7e-5 the largest after the ramp; pressure L2 error 0.48 %.
+    // noise 0.30 % of ρ0 g H at the end, 0.49 % the largest sample after the ramp;
+    // KE/(M g H) 6.3e-6 at the end, 2.0e-5 the largest after the ramp; pressure L2 error 0.48 %.
     // At the shipped C = 0.053 (Δt = 6.25e-4 s) the same water does not stay still: KE
     // doubles about every second and a particle reaches the side wall's layer at step
     // ~10 100 (benches/stress.sh).
@@ -72,9 +72,10 @@ fn still_water_20000_steps_keeps_its_pressure_and_stays_still() {
 
 #[test]
 fn extremes_of_alpha_and_sweeps_survive_a_short_still_water_run() {
-    // 4 000 steps (2.5 s, gravity ramped over the first 1 s) at the shipped C = 0.053.
-    // Measured: α = 0: noise 0.22 %, KE 1.4e-5; K = 8: noise 0.25 %, KE 1.3e-5; α = 0.1
-    // passes every check but boils: noise 34 % of ρ0 g H, KE 5.3e-3, |u| 1 m/s.
+    // 4 000 steps (2.5 s, gravity ramped over the first 1 s) at C = 0.053, twice the shipped
+    // one. Measured: α = 0: noise 0.27 %, KE 1.6e-5; K = 8: noise 0.35 %, KE 1.5e-5; α = 0.1
+    // passes every check but boils: noise 29 % of ρ0 g H, KE 2.7e-3, |u| 0.7 m/s. (Without
+    // the wall damping θ of extrapolated walls, α = 0 rang at 5.5 %.)
     let scene = still_water(6.25e-4);
     let base = Variant::of(&scene);
     for (variant, noise_bound) in [
@@ -91,13 +92,15 @@ fn extremes_of_alpha_and_sweeps_survive_a_short_still_water_run() {
 
 #[test]
 fn dam_break_dt_bisection_finds_a_finite_stable_limit() {
-    // Measured at a/20: largest stable Δt 1.10e-3 s (C = Δt √(2 g H)/dx = 0.36); at 1.29e-3 s
-    // (C = 0.42) a particle passes the left wall's layer at step 149 (t = 0.19 s).
+    // Measured at a/20 (K = 2 as shipped): largest stable Δt 2.09e-3 s (C = Δt √(2 g H)/dx =
+    // 0.69); at 2.46e-3 s (C = 0.81) the wall guard holds 9 of the 800 fluid particles at wall
+    // faces in one step (check `guard`, t = 0.22 s). (Before the walls took the fluid's
+    // pressure, K = 1: 1.10e-3 s, C = 0.36, a particle through the left wall's layer.)
     let scene = dam_break();
     let mut opts = StressOptions::new(&scene);
     opts.dt_search = Some((3e-4, 4e-3));
     opts.bisections = 4;
-    let report = stress::stress(&scene, &opts, |r| println!("{r}")).expect("runs");
+    let report = stress::stress(&scene, &opts, |r| println!("{r}"), |_| {}).expect("runs");
     let search = &report.searches[0];
     println!("{search}");
     let stable = search.largest_stable.expect("the bracket's bottom is stable");
@@ -113,8 +116,9 @@ fn dam_break_dt_bisection_finds_a_finite_stable_limit() {
 
 #[test]
 fn dam_break_far_above_the_limit_stops_with_a_diagnosis() {
-    // Δt = 4e-3 s (C = 1.3, four times the limit found above) and 2e-2 s (C = 6.6).
-    // Measured: the corner particle is behind the floor's wall layer at step 6 and step 1.
+    // Δt = 4e-3 s (C = 1.3, twice the limit found above) and 2e-2 s (C = 6.6). Measured: at
+    // step 31 the wall guard holds 10 of 800 particles (check `guard`); at step 2 a particle
+    // is behind the floor's wall layer (check `wall`).
     let scene = dam_break();
     for dt in [4e-3, 2e-2] {
         let (r, solver) = run_2d(&scene, Variant { dt: Some(dt), ..Variant::of(&scene) }, steps(1_000));
@@ -130,6 +134,20 @@ fn dam_break_far_above_the_limit_stops_with_a_diagnosis() {
         if d.check == stress::Check::Wall {
             assert!(through_tank_walls(ps, &[0.0, 0.0], &[0.73, 0.438], scene.simulation.dx_m) > 0, "{d}");
         }
+        // the replay reaches the same state: the dump's last particle row is the diagnosis
+        let path = std::env::temp_dir().join(format!("eisph-stress-dump-{}-{dt}.csv", std::process::id()));
+        stress::dump_failure(&scene, &r.variant, &d, 3, None, &path).expect("dump");
+        let csv = std::fs::read_to_string(&path).expect("dump written");
+        let _ = std::fs::remove_file(&path);
+        let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+        let own: Vec<&Vec<&str>> = rows.iter().filter(|r| r[4] == "particle").collect();
+        assert_eq!(own.len() as u64, d.step.min(3) + 1, "one row per step from 3 before the failure:\n{csv}");
+        let last = own.last().expect("rows");
+        assert_eq!(last[0].parse::<u64>().expect("step"), d.step);
+        assert_eq!(last[5].parse::<u64>().expect("id"), d.id);
+        let x: Vec<f64> = last[8..10].iter().map(|v| v.parse().expect("x")).collect();
+        assert!(x.iter().zip(&d.pos).all(|(a, b)| (a - b).abs() <= 1e-8 * b.abs().max(1.0)), "{x:?} vs {:?}", d.pos);
+        assert!(rows.iter().any(|r| r[4] == "neighbour"), "its neighbours are listed");
     }
 }
 
@@ -151,11 +169,15 @@ fn cli_writes_stress_csv_and_rejects_bad_options() {
     let csv = std::fs::read_to_string(out.join("stress.csv")).expect("stress.csv");
     assert_eq!(csv.lines().count(), 5, "header and one row per variant:\n{csv}");
     assert!(!csv.to_lowercase().contains("nan"), "{csv}");
-    let unstable =
-        eisph().args(["--steps", "20", "--dt-search", "4e-3,2e-2", "--bisections", "1"]).output().expect("runs");
+    // C = 6.6 and above: the wall guard no longer holds the flow, the water falls through
+    let unstable = eisph()
+        .args(["--steps", "20", "--dt-search", "1e-2,5e-2", "--bisections", "1", "--dump-failure", "3"])
+        .output()
+        .expect("runs");
     let stdout = String::from_utf8_lossy(&unstable.stdout);
     assert!(unstable.status.success(), "an unstable variant is a result, not an error");
     assert!(stdout.contains("largest stable Δt below the bracket's") && stdout.contains("check `"), "{stdout}");
+    assert!(stdout.contains("failure-1.csv") && out.join("failure-1.csv").exists(), "{stdout}");
     for bad in [&["--dt-search", "1e-3,1e-4"][..], &["--dt-search", "1e-3"], &["--sweeps", "0"], &["--end-time", "0"]] {
         let o = eisph().args(bad).output().expect("runs");
         assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&o.stderr));

@@ -92,3 +92,78 @@ pub fn final_state(out: &Path) -> State {
         .collect();
     State { id, bits }
 }
+
+/// What the snapshots of a run show of its fluid, counted as a user's script would (each
+/// file read back, the walls taken from the scene's boxes, independently of the engine's
+/// own check in `eisph::containment`).
+#[derive(Debug, Default)]
+pub struct SnapshotCount {
+    pub snapshots: usize,
+    /// Fluid particles of the first snapshot, and whether every snapshot has as many.
+    pub fluid: usize,
+    pub conserved: bool,
+    pub finite: bool,
+    /// The largest number of fluid centres past a wall's particle layer (dx/2 behind its
+    /// face: behind a tank face below the rim, or more than dx/2 inside an obstacle) in
+    /// any snapshot, and the first snapshot file with one.
+    pub through_max: usize,
+    pub first_through: Option<PathBuf>,
+}
+
+/// Counts the fluid of every snapshot in `out/snapshots` against the walls of `scene`.
+pub fn count_snapshots(scene: &Scene, out: &Path) -> SnapshotCount {
+    let d = scene.simulation.dimension;
+    let half = 0.5 * scene.simulation.dx_m;
+    let boxes = |kind| {
+        scene
+            .walls
+            .iter()
+            .filter(move |w| w.kind == kind)
+            .map(|w| (w.min_m.clone(), w.max_m.clone()))
+            .collect::<Vec<_>>()
+    };
+    let (tanks, obstacles) = (boxes(eisph::scene::WallKind::Tank), boxes(eisph::scene::WallKind::Obstacle));
+    let h = scene.simulation.h_over_dx * scene.simulation.dx_m;
+    let thickness = eisph_physics::geometry::wall_layers(2.0 * h, scene.simulation.dx_m) as f64 * scene.simulation.dx_m;
+    // in a tank's wall: below its floor, or beside it below the rim, past the side wall's
+    // layer (behind its inner face and below its rim by more than dx/2) but not beyond the
+    // wall's outer side (there it went over the rim)
+    let in_wall = |x: &[f64], (lo, hi): &(Vec<f64>, Vec<f64>)| {
+        let z = x[d - 1];
+        let side = (0..d - 1).map(|k| (lo[k] - x[k]).max(x[k] - hi[k])).fold(f64::NEG_INFINITY, f64::max);
+        let beyond = z <= hi[d - 1] && side > thickness;
+        !beyond && (z < lo[d - 1] - half || (z <= hi[d - 1] && side.min(hi[d - 1] - z) > half))
+    };
+    let inside = |x: &[f64], (lo, hi): &(Vec<f64>, Vec<f64>)| {
+        (0..d - 1).all(|k| x[k] >= lo[k] && x[k] <= hi[k]) && x[d - 1] >= lo[d - 1]
+    };
+    let through = |x: &[f64]| {
+        let in_a_tank = tanks.iter().any(|t| inside(x, t));
+        let inside_obstacle =
+            |(lo, hi): &(Vec<f64>, Vec<f64>)| (0..d).all(|k| x[k] > lo[k] + half && x[k] < hi[k] - half);
+        (!in_a_tank && tanks.iter().any(|t| in_wall(x, t))) || obstacles.iter().any(inside_obstacle)
+    };
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
+    files.sort();
+    let mut c = SnapshotCount { conserved: true, finite: true, ..Default::default() };
+    for path in &files {
+        let file = hdf5_pure::File::open(path).expect("hdf5");
+        let f64s = |name: &str| file.dataset(name).unwrap().read_f64().unwrap();
+        let kind = file.dataset("kind").unwrap().read_u64().unwrap();
+        let pos = f64s("pos");
+        c.finite &= ["pos", "vel", "p", "rho"].iter().all(|k| f64s(k).iter().all(|v| v.is_finite()));
+        let fluid: Vec<&[f64]> = pos.chunks_exact(d).zip(&kind).filter(|(_, k)| **k == 0).map(|(x, _)| x).collect();
+        if c.snapshots == 0 {
+            c.fluid = fluid.len();
+        }
+        c.conserved &= fluid.len() == c.fluid;
+        let n = fluid.iter().filter(|x| through(x)).count();
+        if n > 0 && c.first_through.is_none() {
+            c.first_through = Some(path.clone());
+        }
+        c.through_max = c.through_max.max(n);
+        c.snapshots += 1;
+    }
+    c
+}
