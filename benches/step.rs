@@ -21,8 +21,8 @@
 
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use eisph_physics::Local;
 use eisph_physics::geometry::{Aabb, Builder, wall_layers};
-use eisph_physics::solver::Local;
 use eisph_physics::{KernelKind, Kind, Params, Solver, TimeStepPolicy, Vector};
 use std::time::{Duration, Instant};
 
@@ -82,7 +82,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         alpha: 2.0e-5,
         beta: 0.8,
         sweeps: 1,
-        pressure: eisph_physics::solver::PressureModel::Eisph,
+        pressure: eisph_physics::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
         wall_damping: 0.1,
         allow_negative_pressure: false,

@@ -44,6 +44,7 @@ job() {
     edits=("$@")
     local file
     file=$(scene "$name" "$case" "${edits[@]}")
+    rm -rf "${OUT:?}/$name"   # a run does not delete an earlier run's snapshots
     "$EISPH" run "$file" --out "$OUT/$name" --quiet "${opts[@]}" > "$OUT/$name.log" 2>&1 || {
         echo "$name: eisph run failed, see $OUT/$name.log"
         return 1

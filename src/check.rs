@@ -1,10 +1,10 @@
 //! `eisph check`: what a scene will cost and where it is near a known limit, without running.
 
-use crate::run::Counts;
+use crate::driver::Counts;
 use crate::scene::{Scene, TimeStep};
 use crate::setup::{self, SetupError};
+use eisph_physics::PressureModel;
 use eisph_physics::lattice::transverse_stability;
-use eisph_physics::solver::PressureModel;
 use eisph_physics::{Particles, Vector};
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -85,7 +85,7 @@ pub fn report(scene: &Scene) -> Result<String, SetupError> {
 
 fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     let params = setup::params(scene);
-    let ps: Particles<D> = setup::particles(scene)?;
+    let ps: Particles<D> = setup::particles(scene, &setup::params(scene))?;
     let counts = Counts::of(ps.count_by_kind());
     let kernel = params.kernel(D);
     let mut r = String::new();

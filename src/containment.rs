@@ -12,10 +12,12 @@
 //! surveys are combined in rank order ([`Survey::combine`]), so the reported particle is
 //! the same on any decomposition: the deepest through a wall, the lowest id on ties.
 
-use crate::scene::{Scene, WallKind};
+use crate::driver::{Control, Observer, Run, RunError};
+use crate::scene::{OnFailure, Scene, WallKind};
 use crate::setup::Domain;
 use eisph_physics::geometry::Aabb;
-use eisph_physics::{Kind, Particles, Vector};
+use eisph_physics::{Kind, Params, Particles, StepStats, Vector};
+use eisph_runtime::Comm;
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::fmt;
@@ -133,10 +135,10 @@ pub struct Survey {
 }
 
 impl<const D: usize> Walls<D> {
-    pub fn new(scene: &Scene, domain: Domain<D>) -> Self {
+    pub fn new(scene: &Scene, params: &Params, domain: Domain<D>) -> Self {
         let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
-        let dx = scene.simulation.dx_m;
-        let layers = eisph_physics::geometry::wall_layers(crate::setup::params(scene).kernel(D).support(), dx);
+        let dx = params.dx;
+        let layers = eisph_physics::geometry::wall_layers(params.kernel(D).support(), dx);
         Self {
             dx,
             thickness: layers as f64 * dx,
@@ -408,6 +410,81 @@ impl Tracker {
     }
 }
 
+/// The containment check of every `eisph run`: surveys each rank's fluid after each step,
+/// warns at the first particle through a wall (or stops the run with
+/// `[checks] walls = "error"`), and gives `summary.json` its [`Containment`].
+pub struct Check {
+    on_failure: OnFailure,
+    tracker: Tracker,
+    /// Where rank 0 prints the warning without breaking the progress bar.
+    bar: indicatif::ProgressBar,
+}
+
+impl Check {
+    pub fn new(scene: &Scene, bar: indicatif::ProgressBar) -> Self {
+        Self { on_failure: scene.checks.walls, tracker: Tracker::default(), bar }
+    }
+
+    /// Collective: the run's containment, on rank 0.
+    pub fn summary<C: Comm + ?Sized, const D: usize>(
+        &self,
+        run: &mut Run<'_, C, D>,
+    ) -> Result<Option<Containment>, RunError> {
+        let dx = run.solver.params().dx;
+        match run.comm().gather(self.tracker.encode_ids())? {
+            Some(parts) => Ok(Some(
+                self.tracker
+                    .summary(&parts, dx)
+                    .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?,
+            )),
+            None => Ok(None),
+        }
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Check {
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
+        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
+        let combined = combine_surveys(run.comm(), &local, D)?;
+        let (step, time) = (run.solver.steps(), run.solver.time());
+        if self.tracker.record(step, time, &local, combined, stats.guarded)
+            && let Some(offender) = self.tracker.first.as_ref().map(|f| f.particle.clone())
+        {
+            if self.on_failure == OnFailure::Error {
+                return Err(RunError::ThroughWall { step, time, offender });
+            }
+            if run.rank() == 0 {
+                self.bar.suspend(|| {
+                    eprintln!(
+                        "warning: step {step} (t = {time:.6} s): {offender} — it went through the wall; summary.json counts all that do ([checks] walls = \"error\" stops the run instead)"
+                    )
+                });
+            }
+        }
+        Ok(Control::Continue)
+    }
+}
+
+/// Every rank's containment survey combined in rank order, on every rank (a gather and a
+/// broadcast).
+pub fn combine_surveys<C: Comm + ?Sized>(comm: &mut C, local: &Survey, dim: usize) -> Result<Survey, RunError> {
+    if comm.size() == 1 {
+        return Ok(local.clone());
+    }
+    let bad = || RunError::Invariant("combining containment surveys: bad message".into());
+    let combined = match comm.gather(local.encode())? {
+        Some(parts) => {
+            let mut all = Survey::default();
+            for p in &parts {
+                all.combine(Survey::decode(p, dim).ok_or_else(bad)?);
+            }
+            all.encode()
+        }
+        None => Vec::new(),
+    };
+    Survey::decode(&comm.broadcast(combined)?, dim).ok_or_else(bad)
+}
+
 impl fmt::Display for Offender {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let parts: Vec<String> = self.pos.iter().map(|v| format!("{v:.4}")).collect();
@@ -442,7 +519,7 @@ mod tests {
         let scene = Scene::load(&path).expect("shipped case");
         let dx = scene.simulation.dx_m;
         let domain = Domain { lo: Vector([-1.0, -1.0]), hi: Vector([2.0, 2.0]) };
-        let walls = Walls::<2>::new(&scene, domain);
+        let walls = Walls::<2>::new(&scene, &crate::setup::params(&scene), domain);
         let at = |x: f64, z: f64| walls.through_wall(Vector([x, z]));
         assert_eq!(at(0.1, 0.1), None);
         assert_eq!(at(-0.49 * dx, 0.1), None, "in front of the wall layer");

@@ -5,9 +5,9 @@
 
 pub mod check;
 pub mod containment;
+pub mod driver;
 pub mod gauges;
 pub mod output;
-pub mod parallel;
 pub mod plot;
 pub mod reference;
 pub mod run;

@@ -3,9 +3,10 @@
 
 use clap::{Parser, Subcommand};
 use eisph::check;
-use eisph::parallel::Split;
-use eisph::run::{RunError, RunOptions, run};
+use eisph::driver::RunError;
+use eisph::run::{RunOptions, run};
 use eisph::scene::Scene;
+use eisph_ranks::Split;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -73,7 +74,10 @@ enum Command {
         /// Output folder (default: out/<scene name>-study).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Worker threads (default: all cores).
+        /// In-process ranks per variant. Under mpirun each process is a rank.
+        #[arg(long)]
+        ranks: Option<usize>,
+        /// Worker threads per rank (default: the cores of the cpuset, shared by in-process ranks).
         #[arg(long)]
         threads: Option<usize>,
         /// No per-variant progress lines.
@@ -83,7 +87,7 @@ enum Command {
     /// Stability stress runs: α and K sweeps, fixed-Δt bisection, long still-water drift.
     ///
     /// Each variant (every --alpha × every --sweeps value; with --dt-search a bisection of fixed
-    /// Δt for each) runs on one subdomain with checks after every step: `finite` (x, u, p, ρ),
+    /// Δt for each) runs on --ranks ranks (default one) with checks after every step: `finite` (x, u, p, ρ),
     /// `speed` (|u| ≤ 10 √(2 g H), H the fluid height), `wall` (no fluid centre more than dx/2
     /// behind a tank face or inside an obstacle), `domain` (no fluid outside the domain box),
     /// `guard` (the wall guard held at most 1 % of the fluid at wall faces in the step) and,
@@ -121,7 +125,10 @@ enum Command {
         /// Bisection steps of --dt-search.
         #[arg(long, default_value_t = 6)]
         bisections: usize,
-        /// Worker threads (default: all cores).
+        /// In-process ranks per run. Under mpirun each process is a rank.
+        #[arg(long)]
+        ranks: Option<usize>,
+        /// Worker threads per rank (default: the cores of the cpuset, shared by in-process ranks).
         #[arg(long)]
         threads: Option<usize>,
         /// For every failed run, replay it and write the failing particle's neighbourhood
@@ -174,16 +181,19 @@ fn positive(option: &str, v: Option<f64>) -> Result<(), check::CheckError> {
     }
 }
 
+fn at_least_one(options: &[(&str, Option<usize>)]) -> Result<(), check::CheckError> {
+    match options.iter().find(|(_, v)| *v == Some(0)) {
+        Some((name, _)) => Err(check::CheckError::new(*name, "must be at least 1")),
+        None => Ok(()),
+    }
+}
+
 fn execute(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run { scene, out, ranks, threads, end_time, steps, trace, pin, expect_ranks, quiet } => {
             let scene = Scene::load(&scene)?;
             positive("--end-time", end_time)?;
-            for (name, v) in [("--ranks", ranks), ("--threads", threads)] {
-                if v == Some(0) {
-                    return Err(check::CheckError::new(name, "must be at least 1").into());
-                }
-            }
+            at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
             // The scene's [parallel] section fixes the split; --ranks alone takes the default one.
             let split = scene.parallel.map(|p| Split { columns: p.columns, pieces: p.pieces_per_column });
             if let (Some(s), Some(n)) = (split, ranks)
@@ -237,14 +247,13 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             say!("output in {}", out.display());
             Ok(())
         }
-        Command::Study { scene, vary, error, out, threads, quiet } => {
+        Command::Study { scene, vary, error, out, ranks, threads, quiet } => {
             let metric: eisph::study::Metric =
                 error.parse().map_err(|m: String| check::CheckError::new("--error", m))?;
-            if threads == Some(0) {
-                return Err(check::CheckError::new("--threads", "must be at least 1").into());
-            }
+            at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
             let out = out.unwrap_or_else(|| eisph::study::default_out(&scene));
-            let outcomes = eisph::study::study(&scene, &vary, metric, &out, threads, !quiet)?;
+            let cfg = eisph::study::StudyConfig { ranks, threads, progress: !quiet };
+            let Some(outcomes) = eisph::study::study(&scene, &vary, metric, &out, &cfg)? else { return Ok(()) };
             for o in &outcomes {
                 let label: Vec<String> = o.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
                 say!(
@@ -270,10 +279,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             sweeps,
             dt_search,
             bisections,
+            ranks,
             threads,
             dump_failure,
             out,
         } => {
+            at_least_one(&[("--ranks", ranks)])?;
             let scene = Scene::load(&scene)?;
             let out = out.unwrap_or_else(|| eisph::stress::default_out(&scene));
             let length = match steps {
@@ -288,6 +299,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 sweeps,
                 dt_search: dt_search.as_deref().map(eisph::stress::bracket).transpose()?,
                 bisections,
+                ranks,
                 threads,
                 out: Some(out.clone()),
                 dump_steps: dump_failure,
@@ -298,6 +310,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 |r| say!("{r}"),
                 |p| say!("  the failing particle's neighbourhood before the failure: {}", p.display()),
             )?;
+            let Some(report) = report else { return Ok(()) };
             for s in &report.searches {
                 say!("{s}");
             }

@@ -1,55 +1,27 @@
-//! A whole run: set up from the scene, decompose over the ranks, step to the end time, write
-//! snapshots and gauges at every output interval, plots, trace and `summary.json` at the end.
+//! `eisph run`: a scene stepped to its end by the run driver ([`crate::driver`]), writing
+//! snapshots and gauges at every output interval, and plots, trace and `summary.json` at
+//! the end.
 //!
-//! Every run goes through the same rank loop: one in-process rank by default, `--ranks N`
-//! in-process ranks (threads and channels), or one MPI process per rank under `mpirun`
-//! (feature `mpi`). Rank 0 gathers what it writes; particles are written in id order, so
-//! files do not depend on the decomposition.
+//! One in-process rank by default, `--ranks N` in-process ranks (threads and channels), or
+//! one MPI process per rank under `mpirun` (feature `mpi`). Rank 0 gathers what it writes;
+//! particles are written in id order, so files do not depend on the decomposition. The
+//! outputs are observers of the driver's loop: [`Snapshots`], [`GaugeSampler`],
+//! [`Progress`] and the containment check ([`crate::containment::Check`]).
 
-use crate::containment::{Containment, Survey, Tracker, Walls};
-use crate::gauges::{GaugeError, Gauges, LocalPart};
+use crate::containment::{self, Containment};
+use crate::driver::{Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
+use crate::gauges::{Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotWriter, write_atomic};
-use crate::parallel::{Decomposed, Split, decompose, layout, owned_part};
-use crate::scene::{OnFailure, Scene};
-use crate::setup::{self, SetupError};
-use eisph_decomposition::DecompositionError;
-use eisph_physics::neighbours::CellGrid;
+use crate::scene::Scene;
 use eisph_physics::particles::Codec;
-use eisph_physics::solver::{Group, Recorder};
-use eisph_physics::{Kind, Particles, Solver, SolverError, Vector};
-use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
+use eisph_physics::{Kind, Solver, StepStats};
+use eisph_ranks::Split;
 use eisph_runtime::trace::{Overlap, overlap, write_chrome_trace};
-use eisph_runtime::{Comm, CommError, CommStats, Event, Trace};
+use eisph_runtime::{Comm, Event};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
-use thiserror::Error;
-
-#[derive(Debug, Error)]
-pub enum RunError {
-    #[error(transparent)]
-    Setup(#[from] SetupError),
-    #[error(transparent)]
-    Solver(#[from] SolverError),
-    #[error(transparent)]
-    Output(#[from] OutputError),
-    #[error(transparent)]
-    Gauge(#[from] GaugeError),
-    #[error(transparent)]
-    Comm(#[from] CommError),
-    #[error("decomposition: {0}")]
-    Decomposition(#[from] DecompositionError),
-    #[error("{0}")]
-    Options(String),
-    #[error("internal error: {0}")]
-    Invariant(String),
-    #[error(
-        "step {step} (t = {time:.6} s): {offender} — it went through the wall, and the scene's [checks] walls = \"error\" stops the run"
-    )]
-    ThroughWall { step: u64, time: f64, offender: crate::containment::Offender },
-}
 
 /// Command-line choices that are not part of the scene.
 #[derive(Clone, Debug, Default)]
@@ -74,19 +46,16 @@ pub struct RunOptions {
     pub expect_ranks: Option<usize>,
 }
 
-/// Particle counts by kind.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
-pub struct Counts {
-    pub fluid: usize,
-    pub wall: usize,
-    pub dummy: usize,
-    pub total: usize,
-}
-
-impl Counts {
-    pub fn of(by_kind: [usize; 3]) -> Self {
-        let [fluid, wall, dummy] = by_kind;
-        Self { fluid, wall, dummy, total: fluid + wall + dummy }
+impl RunOptions {
+    /// How the run is spread over ranks and threads.
+    pub fn config(&self) -> RunConfig {
+        RunConfig {
+            split: self.split,
+            threads: self.threads,
+            pin: self.pin,
+            trace: self.trace.is_some(),
+            expect_ranks: self.expect_ranks,
+        }
     }
 }
 
@@ -148,258 +117,208 @@ pub fn peak_memory_bytes() -> Option<u64> {
 /// Runs a scene to its end: under MPI if launched by `mpirun` (feature `mpi`), else on
 /// `opts.ranks` in-process ranks. Returns rank 0's summary (`None` on other MPI ranks).
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    #[cfg(feature = "mpi")]
-    if eisph_runtime::mpi::launched_by_mpi() {
-        let mut comm = eisph_runtime::mpi::MpiComm::init()?;
-        return run_on(&mut comm, scene, opts);
-    }
-    let n = opts.ranks.unwrap_or(1).max(1);
-    let results = eisph_runtime::run_ranks(n, |mut comm| run_on(&mut comm, scene, opts));
-    // A failing rank disconnects the others; report the cause, not the disconnections.
-    let mut first_error = None;
-    let mut summary = None;
-    for r in results {
-        match r {
-            Ok(Some(s)) => summary = Some(s),
-            Ok(None) => {}
-            Err(RunError::Comm(CommError::Disconnected { .. }))
-            | Err(RunError::Solver(SolverError::Exchange { .. }))
-                if first_error.is_some() => {}
-            Err(e) => {
-                let replace = matches!(
-                    first_error,
-                    None | Some(RunError::Comm(CommError::Disconnected { .. }))
-                        | Some(RunError::Solver(SolverError::Exchange { .. }))
-                );
-                if replace {
-                    first_error = Some(e);
-                }
-            }
-        }
-    }
-    match first_error {
-        Some(e) => Err(e),
-        None => Ok(summary),
+    on_ranks(opts.ranks, &RunJob { scene, opts })
+}
+
+struct RunJob<'a> {
+    scene: &'a Scene,
+    opts: &'a RunOptions,
+}
+
+impl RankJob for RunJob<'_> {
+    type Output = Summary;
+    type Error = RunError;
+    fn run<C: Comm>(&self, comm: &mut C) -> Result<Option<Summary>, RunError> {
+        run_on(comm, self.scene, self.opts)
     }
 }
 
 /// One rank's run, on any backend.
-pub fn run_on<C: Comm>(comm: &mut C, scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    if let Some(want) = opts.expect_ranks
-        && want != comm.size()
-    {
-        return Err(RunError::Options(format!(
-            "{} backend has {} rank(s) where {want} were expected (a binary built against one MPI but launched by another runs as separate size-1 processes)",
-            comm.backend(),
-            comm.size()
-        )));
-    }
+pub fn run_on<C: Comm + ?Sized>(comm: &mut C, scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
     match scene.simulation.dimension {
         2 => run_rank::<C, 2>(comm, scene, opts),
         _ => run_rank::<C, 3>(comm, scene, opts),
     }
 }
 
-/// Passes task times of the physics stages to a runtime trace.
-struct TraceRecorder(Arc<Trace>);
-
-impl Recorder for TraceRecorder {
-    fn task(&self, stage: &'static str, group: Group, block: usize, particles: usize, start: Instant, end: Instant) {
-        let category = match group {
-            Group::Interior => "interior",
-            Group::Border => "border",
-        };
-        self.0.task(stage, category, block, particles, start, end);
-    }
-
-    fn exchange(&self, what: &'static str, start: Instant, end: Instant) {
-        self.0.exchange(what, start, end);
-    }
+/// Snapshots at every output interval and of the final state; gathered on rank 0, which
+/// writes them.
+pub struct Snapshots {
+    writer: Option<SnapshotWriter>,
+    enabled: bool,
+    schedule: Schedule,
+    attrs: [(&'static str, f64); 2],
+    last_step: Option<u64>,
+    pub written: usize,
 }
 
-/// All owned particles of all ranks at rank 0, in id order.
-fn gather_particles<C: Comm + ?Sized, const D: usize>(
-    comm: &mut C,
-    solver: &Solver<D>,
-) -> Result<Option<Particles<D>>, RunError> {
-    let ps = solver.particles();
-    let n = solver.sub.n_owned();
-    let mut bytes = Vec::with_capacity(n * Particles::<D>::PACKED_SIZE);
-    ps.pack(&(0..n as u32).collect::<Vec<_>>(), &mut bytes);
-    let Some(parts) = comm.gather(bytes)? else { return Ok(None) };
-    let mut all = Particles::default();
-    for p in &parts {
-        all.unpack_append(p).map_err(|e| RunError::Invariant(format!("gathering particles: {e}")))?;
+impl Snapshots {
+    pub fn new<const D: usize>(scene: &Scene, out: &Path, root: bool, solver: &Solver<D>) -> Result<Self, RunError> {
+        let enabled = scene.simulation.snapshots;
+        let writer = if root && enabled { Some(SnapshotWriter::new(out, "eisph", D)?) } else { None };
+        let p = solver.params();
+        Ok(Self {
+            writer,
+            enabled,
+            schedule: Schedule::new(scene.simulation.output_interval_s),
+            attrs: [("dx", p.dx), ("h", p.h())],
+            last_step: None,
+            written: 0,
+        })
     }
-    let mut order: Vec<u32> = (0..all.len() as u32).collect();
-    order.sort_by_key(|&i| all.id[i as usize]);
-    let mut sorted = Particles::default();
-    all.gather_into(&order, &mut sorted);
-    Ok(Some(sorted))
-}
 
-fn run_rank<C: Comm, const D: usize>(
-    comm: &mut C,
-    scene: &Scene,
-    opts: &RunOptions,
-) -> Result<Option<Summary>, RunError> {
-    let rank = comm.rank();
-    let size = comm.size();
-    let root = rank == 0;
-    let split = opts.split.unwrap_or_else(|| Split::for_ranks(size, D));
-    if split.ranks() != size {
-        return Err(RunError::Options(format!(
-            "a split of {} columns × {} pieces needs {} ranks, not {size}",
-            split.columns,
-            split.pieces,
-            split.ranks()
-        )));
-    }
-    let params = setup::params(scene);
-    let (all, domain) = setup::initial_state::<D>(scene)?;
-    let counts = Counts::of(all.count_by_kind());
-    let support = params.kernel(D).support();
-    let global = CellGrid::covering(Vector::ZERO, support, domain.lo, domain.hi);
-    let slices = decompose(&all, &global, split)?;
-    let mine = owned_part(&all, &global, &slices, rank);
-    drop(all);
-
-    let mut solver = Solver::unprepared(params, mine, Vector::ZERO, domain.lo, domain.hi);
-    let (grid, border) = layout(&global, &slices.plan(rank));
-    solver.sub.set_layout(grid, border);
-    let in_process = comm.backend() == "in-process";
-    let threads = opts.threads.unwrap_or_else(|| (available_cores() / if in_process { size } else { 1 }).max(1));
-    let pinning =
-        if opts.pin { Pinning::Cores { offset: if in_process { rank * threads } else { 0 } } } else { Pinning::None };
-    let pool =
-        Arc::new(worker_pool(rank, threads, pinning).map_err(|e| RunError::Options(format!("worker pool: {e}")))?);
-    solver.set_pool(pool);
-    // Ranks of one process share the trace epoch: set it after a barrier.
-    comm.barrier()?;
-    let trace = opts.trace.as_ref().map(|_| Arc::new(Trace::new(rank, Instant::now())));
-    if let Some(t) = &trace {
-        solver.set_recorder(Arc::new(TraceRecorder(t.clone())));
-    }
-    let mut ex = Decomposed::new(comm, slices, global);
-    solver.prepare(&mut ex)?;
-
-    let end = opts.end_time.unwrap_or(scene.simulation.end_time_s);
-    let interval = scene.simulation.output_interval_s;
-    if root {
-        std::fs::create_dir_all(&opts.out).map_err(|source| OutputError::Io { path: opts.out.clone(), source })?;
-    }
-    let mut snapshots =
-        if root && scene.simulation.snapshots { Some(SnapshotWriter::new(&opts.out, "eisph", D)?) } else { None };
-    let mut gauges = Gauges::new(scene, &domain);
-    let walls = Walls::new(scene, domain);
-    let mut containment = Tracker::default();
-    let bar = progress_bar(root && opts.progress, end, counts.total);
-    let started = Instant::now();
-    let mut written = 0;
-    let h = solver.params().h();
-    let attrs = [("dx", solver.params().dx), ("h", h)];
-
-    // Output steps are collective: every rank reaches them in the same step.
-    let mut snapshot = |ex: &mut Decomposed<'_, C, D>, solver: &mut Solver<D>| -> Result<(), RunError> {
-        if !scene.simulation.snapshots {
+    /// Collective: every rank sends its particles to rank 0.
+    fn write<C: Comm + ?Sized, const D: usize>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.last_step = Some(run.solver.steps());
+        if !self.enabled {
             return Ok(());
         }
-        solver.refresh_density();
-        if let Some(all) = gather_particles(ex.comm(), solver)?
-            && let Some(w) = snapshots.as_mut()
-        {
-            w.write(solver.steps(), solver.time(), &attrs, &all.fields())?;
-            written += 1;
+        run.solver.refresh_density();
+        let (solver, comm) = run.parts();
+        let gathered = gather_particles(comm, solver)?;
+        if let (Some(all), Some(w)) = (gathered, self.writer.as_mut()) {
+            w.write(run.solver.steps(), run.solver.time(), &self.attrs, &all.fields())?;
+            self.written += 1;
         }
         Ok(())
-    };
-    let sample = |ex: &mut Decomposed<'_, C, D>, solver: &Solver<D>, gauges: &mut Gauges<D>| -> Result<(), RunError> {
-        if gauges.is_empty() {
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {
+    fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.write(run)
+    }
+
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+        if self.schedule.due(run.solver.time()) {
+            self.write(run)?;
+        }
+        Ok(Control::Continue)
+    }
+
+    /// The final state is always written.
+    fn finish(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        if self.last_step != Some(run.solver.steps()) {
+            self.write(run)?;
+        }
+        Ok(())
+    }
+}
+
+/// The scene's gauges at every gauge interval: each rank's samples gathered on rank 0,
+/// which records them and rewrites `gauges.csv`.
+pub struct GaugeSampler<'a, const D: usize> {
+    pub gauges: Gauges<D>,
+    schedule: Schedule,
+    out: &'a Path,
+}
+
+impl<'a, const D: usize> GaugeSampler<'a, D> {
+    pub fn new(scene: &Scene, gauges: Gauges<D>, out: &'a Path) -> Self {
+        let interval = scene.simulation.gauge_interval_s.unwrap_or(scene.simulation.output_interval_s);
+        Self { gauges, schedule: Schedule::new(interval), out }
+    }
+
+    fn sample<C: Comm + ?Sized>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        if self.gauges.is_empty() {
             return Ok(());
         }
-        let part = gauges.local_part(solver).encode();
-        if let Some(parts) = ex.comm().gather(part)? {
+        let part = self.gauges.local_part(&run.solver).encode();
+        if let Some(parts) = run.comm().gather(part)? {
             let parts = parts
                 .iter()
                 .map(|b| {
                     LocalPart::decode(b).ok_or_else(|| RunError::Invariant("gathering gauges: bad message".into()))
                 })
                 .collect::<Result<Vec<_>, _>>()?;
-            gauges.record(solver.time(), parts, solver.constants(), solver.params().dx);
-            gauges.write_csv(&opts.out)?;
+            let s = &run.solver;
+            self.gauges.record(s.time(), parts, s.constants(), s.params().dx);
+            self.gauges.write_csv(self.out)?;
         }
         Ok(())
-    };
-    snapshot(&mut ex, &mut solver)?;
-    sample(&mut ex, &solver, &mut gauges)?;
-    let mut next_snapshot = Schedule::new(interval);
-    let mut next_sample = Schedule::new(scene.simulation.gauge_interval_s.unwrap_or(interval));
-    let eps = 1e-9 * interval;
-    let mut last_draw = Instant::now();
-    let mut last_snapshot_step = solver.steps();
-    let mut traffic = CommStats::default();
-    ex.comm().take_stats();
-    while solver.time() < end - eps && opts.max_steps.is_none_or(|m| solver.steps() < m) {
-        if let Some(t) = &trace {
-            t.set_step(solver.steps() + 1);
-        }
-        let stats = solver.step_with(&mut ex)?;
-        if stats.particles != counts.total {
-            return Err(RunError::Invariant(format!(
-                "particle count changed from {} to {} at step {}: a migration lost or doubled particles",
-                counts.total,
-                stats.particles,
-                solver.steps()
-            )));
-        }
-        let local = walls.survey(solver.particles(), solver.sub.n_owned());
-        let combined = combine_surveys(ex.comm(), &local, D)?;
-        if containment.record(solver.steps(), solver.time(), &local, combined, stats.guarded)
-            && let Some(offender) = containment.first.as_ref().map(|f| f.particle.clone())
-        {
-            if scene.checks.walls == OnFailure::Error {
-                return Err(RunError::ThroughWall { step: solver.steps(), time: solver.time(), offender });
-            }
-            if root {
-                bar.suspend(|| {
-                    eprintln!(
-                        "warning: step {} (t = {:.6} s): {offender} — it went through the wall; summary.json counts all that do ([checks] walls = \"error\" stops the run instead)",
-                        solver.steps(),
-                        solver.time()
-                    )
-                });
-            }
-        }
-        let s = ex.comm().take_stats();
-        traffic.messages += s.messages;
-        traffic.bytes += s.bytes;
-        if next_snapshot.due(solver.time()) {
-            snapshot(&mut ex, &mut solver)?;
-            last_snapshot_step = solver.steps();
-        }
-        if next_sample.due(solver.time()) {
-            sample(&mut ex, &solver, &mut gauges)?;
-        }
-        if root && last_draw.elapsed() > Duration::from_millis(200) {
-            last_draw = Instant::now();
-            update_bar(&bar, &solver, started, counts.total);
-        }
     }
-    bar.finish_and_clear();
-    let wall = started.elapsed().as_secs_f64();
-    // the final state is always written
-    if last_snapshot_step != solver.steps() {
-        snapshot(&mut ex, &mut solver)?;
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for GaugeSampler<'_, D> {
+    fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.sample(run)
     }
 
-    // Collective wrap-up: traffic, particle counts per rank, trace.
-    let mut totals = [traffic.messages as f64, traffic.bytes as f64];
-    ex.comm().sum(&mut totals)?;
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+        if self.schedule.due(run.solver.time()) {
+            self.sample(run)?;
+        }
+        Ok(Control::Continue)
+    }
+}
+
+/// The progress bar of rank 0 (hidden elsewhere and with `--quiet`).
+pub struct Progress {
+    pub bar: ProgressBar,
+    started: Instant,
+    last_draw: Instant,
+    particles: usize,
+}
+
+impl Progress {
+    pub fn new(enabled: bool, end: f64, particles: usize) -> Self {
+        let now = Instant::now();
+        Self { bar: progress_bar(enabled, end, particles), started: now, last_draw: now, particles }
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Progress {
+    fn start(&mut self, _: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.started = Instant::now();
+        Ok(())
+    }
+
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+        if !self.bar.is_hidden() && self.last_draw.elapsed() > Duration::from_millis(200) {
+            self.last_draw = Instant::now();
+            update_bar(&self.bar, &run.solver, self.started, self.particles);
+        }
+        Ok(Control::Continue)
+    }
+
+    fn finish(&mut self, _: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.bar.finish_and_clear();
+        Ok(())
+    }
+}
+
+fn run_rank<C: Comm + ?Sized, const D: usize>(
+    comm: &mut C,
+    scene: &Scene,
+    opts: &RunOptions,
+) -> Result<Option<Summary>, RunError> {
+    let mut run = Run::<C, D>::new(comm, scene, &opts.config())?;
+    let root = run.rank() == 0;
+    let size = run.ranks();
+    let end = opts.end_time.unwrap_or(scene.simulation.end_time_s);
+    if root {
+        std::fs::create_dir_all(&opts.out).map_err(|source| OutputError::Io { path: opts.out.clone(), source })?;
+    }
+    let counts = run.counts;
+    let mut progress = Progress::new(root && opts.progress, end, counts.total);
+    let mut check = containment::Check::new(scene, progress.bar.clone());
+    let mut snapshots = Snapshots::new(scene, &opts.out, root, &run.solver)?;
+    let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
+    let started = Instant::now();
+    run.advance_until(
+        Stop { end_time: end, max_steps: opts.max_steps },
+        &mut [&mut check, &mut snapshots, &mut gauges, &mut progress],
+    )?;
+    let wall = started.elapsed().as_secs_f64();
+
+    // Collective wrap-up: traffic, particle counts per rank, containment, trace.
+    let mut totals = [run.traffic.messages as f64, run.traffic.bytes as f64];
+    run.comm().sum(&mut totals)?;
     let mut owned = Vec::with_capacity(3 * u64::SIZE);
-    for n in solver.particles().count_by_kind_of(solver.sub.n_owned()) {
+    for n in run.solver.particles().count_by_kind_of(run.solver.sub.n_owned()) {
         (n as u64).put(&mut owned);
     }
-    let per_rank: Vec<Counts> = match ex.comm().gather(owned)? {
+    let per_rank: Vec<Counts> = match run.comm().gather(owned)? {
         Some(parts) => parts
             .iter()
             .map(|b| {
@@ -410,18 +329,11 @@ fn run_rank<C: Comm, const D: usize>(
             .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?,
         None => Vec::new(),
     };
-    let containment = match ex.comm().gather(containment.encode_ids())? {
-        Some(parts) => Some(
-            containment
-                .summary(&parts, solver.params().dx)
-                .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?,
-        ),
-        None => None,
-    };
-    let events = match &trace {
+    let containment = check.summary(&mut run)?;
+    let events = match run.trace.clone() {
         Some(t) => {
             let mine = serde_json::to_vec(&t.take()).map_err(|e| RunError::Invariant(format!("trace: {e}")))?;
-            ex.comm().gather(mine)?.map(|parts| {
+            run.comm().gather(mine)?.map(|parts| {
                 parts
                     .iter()
                     .flat_map(|p| serde_json::from_slice::<Vec<Event>>(p).unwrap_or_default())
@@ -436,11 +348,13 @@ fn run_rank<C: Comm, const D: usize>(
     if let (Some(path), Some(events)) = (&opts.trace, &events) {
         write_chrome_trace(path, events).map_err(|source| OutputError::Io { path: path.clone(), source })?;
     }
+    let gauges = gauges.gauges;
     if !gauges.is_empty() {
         gauges.write_plots(&opts.out)?;
     }
+    let solver = &run.solver;
     let steps = solver.steps().max(1) as f64;
-    let isph = matches!(solver.params().pressure, eisph_physics::solver::PressureModel::Isph { .. });
+    let isph = matches!(solver.params().pressure, eisph_physics::PressureModel::Isph { .. });
     let peak = peak_memory_bytes();
     let summary = Summary {
         eisph_version: env!("CARGO_PKG_VERSION"),
@@ -450,22 +364,22 @@ fn run_rank<C: Comm, const D: usize>(
         steps: solver.steps(),
         simulated_time_s: solver.time(),
         wall_time_s: wall,
-        threads: threads * size,
+        threads: run.threads * size,
         us_per_particle_step: wall * 1e6 / (steps * counts.total as f64),
         us_per_fluid_particle_step: wall * 1e6 / (steps * counts.fluid.max(1) as f64),
         peak_memory_bytes: peak,
         peak_memory_per_particle_bytes: peak.map(|b| b as f64 / counts.total as f64),
-        snapshots: written,
+        snapshots: snapshots.written,
         last_dt_s: solver.last_stats().dt,
         isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
         isph_last_residual: isph.then(|| solver.last_solve().residual),
         final_gauges: gauges.latest(),
         containment: containment.unwrap_or_default(),
         parallel: Parallel {
-            backend: ex.comm().backend(),
+            backend: run.comm().backend(),
             ranks: size,
-            threads_per_rank: threads,
-            split,
+            threads_per_rank: run.threads,
+            split: run.split,
             particles_per_rank: per_rank,
             messages_per_step: totals[0] / steps,
             bytes_per_step: totals[1] / steps,
@@ -475,26 +389,6 @@ fn run_rank<C: Comm, const D: usize>(
     };
     write_summary(&opts.out, &summary)?;
     Ok(Some(summary))
-}
-
-/// Every rank's containment survey combined in rank order, on every rank (a gather and a
-/// broadcast).
-fn combine_surveys<C: Comm + ?Sized>(comm: &mut C, local: &Survey, dim: usize) -> Result<Survey, RunError> {
-    if comm.size() == 1 {
-        return Ok(local.clone());
-    }
-    let bad = || RunError::Invariant("combining containment surveys: bad message".into());
-    let combined = match comm.gather(local.encode())? {
-        Some(parts) => {
-            let mut all = Survey::default();
-            for p in &parts {
-                all.combine(Survey::decode(p, dim).ok_or_else(bad)?);
-            }
-            all.encode()
-        }
-        None => Vec::new(),
-    };
-    Survey::decode(&comm.broadcast(combined)?, dim).ok_or_else(bad)
 }
 
 /// Multiples of an interval, each due once at the first time at or past it.

@@ -1,8 +1,8 @@
 //! From a scene to a ready solver: parameters, particles with global ids, domain box.
 
 use crate::scene::{InitialPressure, NegativePressure, PressureSolver, Scene, TimeStep, WallKind};
+use eisph_physics::PressureModel;
 use eisph_physics::geometry::{Aabb, Builder, GeometryError, wall_layers};
-use eisph_physics::solver::PressureModel;
 use eisph_physics::{Params, Particles, Solver, TimeStepPolicy, Vector};
 use thiserror::Error;
 
@@ -84,8 +84,7 @@ fn aabb<const D: usize>(min: &[f64], max: &[f64]) -> Aabb<D> {
 
 /// Builds the particles of a scene: fluid blocks (minus obstacles), then walls, ids in
 /// scene order.
-pub fn particles<const D: usize>(scene: &Scene) -> Result<Particles<D>, SetupError> {
-    let params = params(scene);
+pub fn particles<const D: usize>(scene: &Scene, params: &Params) -> Result<Particles<D>, SetupError> {
     let dx = params.dx;
     let layers = wall_layers(params.kernel(D).support(), dx);
     let mut b = Builder::<D>::new(dx, layers);
@@ -111,8 +110,8 @@ pub fn particles<const D: usize>(scene: &Scene) -> Result<Particles<D>, SetupErr
 }
 
 /// The bounding box of the scene's particles, one kernel support wider on every side.
-pub fn domain<const D: usize>(scene: &Scene, particles: &Particles<D>) -> Domain<D> {
-    let margin = params(scene).kernel(D).support();
+pub fn domain<const D: usize>(params: &Params, particles: &Particles<D>) -> Domain<D> {
+    let margin = params.kernel(D).support();
     let mut lo = Vector([f64::INFINITY; D]);
     let mut hi = Vector([f64::NEG_INFINITY; D]);
     for x in &particles.pos {
@@ -130,11 +129,10 @@ pub fn domain<const D: usize>(scene: &Scene, particles: &Particles<D>) -> Domain
 
 /// Sets the initial pressure the scene asks for: ρ0 g (surface − z) below each fluid
 /// block's surface with the gravity of t = 0, or zero.
-pub fn initial_pressure<const D: usize>(scene: &Scene, ps: &mut Particles<D>) {
+pub fn initial_pressure<const D: usize>(scene: &Scene, params: &Params, ps: &mut Particles<D>) {
     if scene.simulation.initial_pressure != InitialPressure::Hydrostatic {
         return;
     }
-    let params = params(scene);
     let g = params.gravity_at(0.0);
     let blocks: Vec<(Aabb<D>, f64)> =
         scene.fluid_blocks.iter().map(|f| (aabb(&f.min_m, &f.max_m), f.surface_m.unwrap_or(f.max_m[D - 1]))).collect();
@@ -149,16 +147,27 @@ pub fn initial_pressure<const D: usize>(scene: &Scene, ps: &mut Particles<D>) {
     }
 }
 
-/// The scene's particles with their initial pressure, and the domain box.
-pub fn initial_state<const D: usize>(scene: &Scene) -> Result<(Particles<D>, Domain<D>), SetupError> {
-    let mut ps = particles::<D>(scene)?;
-    initial_pressure(scene, &mut ps);
-    let dom = domain(scene, &ps);
-    Ok((ps, dom))
+/// What a run starts from, built once from a scene: the solver parameters, every particle
+/// with its initial pressure, and the domain box.
+#[derive(Clone, Debug)]
+pub struct Setup<const D: usize> {
+    pub params: Params,
+    pub particles: Particles<D>,
+    pub domain: Domain<D>,
 }
 
-/// A single-subdomain solver ready to step.
+/// The scene's parameters, particles with their initial pressure, and domain box.
+pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
+    let params = params(scene);
+    let mut particles = particles::<D>(scene, &params)?;
+    initial_pressure(scene, &params, &mut particles);
+    let domain = domain(&params, &particles);
+    Ok(Setup { params, particles, domain })
+}
+
+/// A single-subdomain solver ready to step (tests and benchmarks; commands use
+/// [`crate::driver::Run`]).
 pub fn solver<const D: usize>(scene: &Scene) -> Result<(Solver<D>, Domain<D>), SetupError> {
-    let (ps, dom) = initial_state::<D>(scene)?;
-    Ok((Solver::new(params(scene), ps, Vector::ZERO, dom.lo, dom.hi), dom))
+    let s = build::<D>(scene)?;
+    Ok((Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi), s.domain))
 }

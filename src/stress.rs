@@ -35,16 +35,17 @@
 //! Its result is also given as the Courant-like number C = Δt √(2 g H) / dx.
 
 use crate::check::CheckError;
-use crate::containment::Walls;
+use crate::driver::{Control, KnockOn, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::output::{OutputError, write_atomic};
 use crate::scene::{FluidBlock, Scene, TimeStep, WallKind};
 use crate::setup::{self, Domain, SetupError};
 use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats};
-use rayon::ThreadPool;
+use eisph_runtime::{Comm, LocalComm};
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::Mutex;
 use thiserror::Error;
 
 /// Steps between pressure-noise samples after settling.
@@ -78,7 +79,13 @@ pub enum StressError {
         source: std::io::Error,
     },
     #[error(transparent)]
-    Solver(SolverError),
+    Run(#[from] RunError),
+}
+
+impl KnockOn for StressError {
+    fn is_knock_on(&self) -> bool {
+        matches!(self, StressError::Run(e) if e.is_knock_on())
+    }
 }
 
 impl StressError {
@@ -112,7 +119,9 @@ pub struct StressOptions {
     /// Bisect fixed Δt in [lo, hi] for every (α, K) instead of running the scene's time step.
     pub dt_search: Option<(f64, f64)>,
     pub bisections: usize,
-    /// Worker threads (default: the global rayon pool).
+    /// In-process ranks (ignored under MPI, where each process is a rank).
+    pub ranks: Option<usize>,
+    /// Worker threads per rank (default: the cores of the cpuset shared by the ranks).
     pub threads: Option<usize>,
     /// Folder for `stress.csv` and `dt_search.csv` (none: write nothing).
     pub out: Option<PathBuf>,
@@ -132,6 +141,7 @@ impl StressOptions {
             sweeps: Vec::new(),
             dt_search: None,
             bisections: 6,
+            ranks: None,
             threads: None,
             out: None,
             dump_steps: None,
@@ -394,66 +404,86 @@ pub struct StressReport {
 }
 
 /// Runs every variant the options ask for (the product of α and K values; with a Δt search,
-/// a bisection for each), calling `on_run` after each run, and writes `stress.csv` (one row
-/// per run) and `dt_search.csv` into `opts.out`, rewritten after every run.
+/// a bisection for each) on `opts.ranks` ranks (or under MPI), calling `on_run` after each
+/// run, and writes `stress.csv` (one row per run) and `dt_search.csv` into `opts.out`,
+/// rewritten after every run. Rank 0 prints, writes and returns the report.
 pub fn stress(
     scene: &Scene,
     opts: &StressOptions,
-    mut on_run: impl FnMut(&RunReport),
-    mut on_dump: impl FnMut(&Path),
-) -> Result<StressReport, StressError> {
+    on_run: impl FnMut(&RunReport) + Send,
+    on_dump: impl FnMut(&Path) + Send,
+) -> Result<Option<StressReport>, StressError> {
     opts.validate()?;
     match scene.simulation.dimension {
-        2 => drop(setup::particles::<2>(scene)?),
-        _ => drop(setup::particles::<3>(scene)?),
+        2 => drop(setup::build::<2>(scene)?),
+        _ => drop(setup::build::<3>(scene)?),
     }
-    let pool = match opts.threads {
-        Some(n) => Some(Arc::new(
-            eisph_runtime::pool::worker_pool(0, n, eisph_runtime::pool::Pinning::None)
-                .map_err(|e| CheckError::new("--threads", format!("worker pool: {e}")))?,
-        )),
-        None => None,
-    };
     if let Some(dir) = &opts.out {
         std::fs::create_dir_all(dir).map_err(|source| StressError::Folder { path: dir.clone(), source })?;
     }
-    let base = Variant::of(scene);
-    let alphas = if opts.alphas.is_empty() { vec![base.alpha] } else { opts.alphas.clone() };
-    let sweeps = if opts.sweeps.is_empty() { vec![base.sweeps] } else { opts.sweeps.clone() };
-    let mut report = StressReport::default();
-    let limits = Limits { length: opts.length, settle_time: opts.settle_time, max_ke: opts.max_ke };
-    for &alpha in &alphas {
-        for &k in &sweeps {
-            let variant = Variant { alpha, sweeps: k, dt: None };
-            let mut record = |r: RunReport, report: &mut StressReport| -> Result<RunReport, StressError> {
-                on_run(&r);
-                report.runs.push(r.clone());
-                write_tables(opts, report)?;
-                if let (Some(n), Some(dir), Some(d)) = (opts.dump_steps, &opts.out, &r.failure) {
-                    let path = dir.join(format!("failure-{}.csv", report.runs.len()));
-                    dump_failure(scene, &r.variant, d, n, pool.as_ref(), &path)?;
-                    on_dump(&path);
-                }
-                Ok(r)
-            };
-            match opts.dt_search {
-                None => {
-                    let r = run(scene, &variant, &limits, pool.as_ref())?;
-                    record(r, &mut report)?;
-                }
-                Some(bracket) => {
-                    let mut trial = |dt: f64, report: &mut StressReport| {
-                        let r = run(scene, &Variant { dt: Some(dt), ..variant }, &limits, pool.as_ref())?;
-                        record(r, report)
-                    };
-                    let search = bisect(scene, variant, bracket, opts.bisections, |dt| trial(dt, &mut report))?;
-                    report.searches.push(search);
-                    write_tables(opts, &report)?;
+    let job = StressJob { scene, opts, on_run: Mutex::new(Box::new(on_run)), on_dump: Mutex::new(Box::new(on_dump)) };
+    on_ranks(opts.ranks, &job)
+}
+
+type Callback<'a, T> = Mutex<Box<dyn FnMut(&T) + Send + 'a>>;
+
+struct StressJob<'a> {
+    scene: &'a Scene,
+    opts: &'a StressOptions,
+    on_run: Callback<'a, RunReport>,
+    on_dump: Callback<'a, Path>,
+}
+
+impl RankJob for StressJob<'_> {
+    type Output = StressReport;
+    type Error = StressError;
+
+    fn run<C: Comm>(&self, comm: &mut C) -> Result<Option<StressReport>, StressError> {
+        let (scene, opts) = (self.scene, self.opts);
+        let root = comm.rank() == 0;
+        let cfg = RunConfig { threads: opts.threads, ..RunConfig::default() };
+        let base = Variant::of(scene);
+        let alphas = if opts.alphas.is_empty() { vec![base.alpha] } else { opts.alphas.clone() };
+        let sweeps = if opts.sweeps.is_empty() { vec![base.sweeps] } else { opts.sweeps.clone() };
+        let mut report = StressReport::default();
+        let limits = Limits { length: opts.length, settle_time: opts.settle_time, max_ke: opts.max_ke };
+        for &alpha in &alphas {
+            for &k in &sweeps {
+                let variant = Variant { alpha, sweeps: k, dt: None };
+                let record = |r: RunReport, report: &mut StressReport| -> Result<RunReport, StressError> {
+                    if root {
+                        (self.on_run.lock().expect("callback"))(&r);
+                        report.runs.push(r.clone());
+                        write_tables(opts, report)?;
+                        if let (Some(n), Some(dir), Some(d)) = (opts.dump_steps, &opts.out, &r.failure) {
+                            let path = dir.join(format!("failure-{}.csv", report.runs.len()));
+                            dump_failure(scene, &r.variant, d, n, &path)?;
+                            (self.on_dump.lock().expect("callback"))(&path);
+                        }
+                    }
+                    Ok(r)
+                };
+                match opts.dt_search {
+                    None => {
+                        let r = run_on(comm, scene, &variant, &limits, &cfg)?;
+                        record(r, &mut report)?;
+                    }
+                    Some(bracket) => {
+                        let mut trial = |dt: f64, report: &mut StressReport| {
+                            let r = run_on(comm, scene, &Variant { dt: Some(dt), ..variant }, &limits, &cfg)?;
+                            record(r, report)
+                        };
+                        let search = bisect(scene, variant, bracket, opts.bisections, |dt| trial(dt, &mut report))?;
+                        if root {
+                            report.searches.push(search);
+                            write_tables(opts, &report)?;
+                        }
+                    }
                 }
             }
         }
+        Ok(root.then_some(report))
     }
-    Ok(report)
 }
 
 /// Bisects fixed Δt in `bracket` for `variant`'s α and K: `trial` runs one Δt.
@@ -516,264 +546,368 @@ pub struct Limits {
     pub max_ke: Option<f64>,
 }
 
-/// Runs one variant of the scene with the checks after every step.
-pub fn run(
-    scene: &Scene,
-    variant: &Variant,
-    limits: &Limits,
-    pool: Option<&Arc<ThreadPool>>,
-) -> Result<RunReport, StressError> {
-    match scene.simulation.dimension {
-        2 => run_dim::<2>(scene, variant, limits, pool).map(|(r, _)| r),
-        3 => run_dim::<3>(scene, variant, limits, pool).map(|(r, _)| r),
-        d => Err(CheckError::new("simulation.dimension", format!("must be 2 or 3, not {d}")).into()),
+impl Limits {
+    fn stop(&self) -> Stop {
+        match self.length {
+            Length::Until(t) => Stop { end_time: t, max_steps: None },
+            Length::Steps(n) => Stop { end_time: f64::INFINITY, max_steps: Some(n) },
+        }
     }
 }
 
-/// [`run`] in `D` dimensions, also handing back the solver in its final state (the state
-/// that failed a check, for an unstable run).
+/// Runs one variant of the scene on one in-process rank with the checks after every step,
+/// handing back the final state (the state that failed a check, for an unstable run).
 pub fn run_dim<const D: usize>(
     scene: &Scene,
     variant: &Variant,
     limits: &Limits,
-    pool: Option<&Arc<ThreadPool>>,
-) -> Result<(RunReport, Solver<D>), StressError> {
-    let scene = &variant.apply(scene);
-    let (mut solver, domain) = setup::solver::<D>(scene)?;
-    if let Some(p) = pool {
-        solver.set_pool(p.clone());
-    }
-    let checks = Checks::new(scene, domain);
-    let mut meter = Meter::new(scene, &solver, limits.settle_time.unwrap_or(scene.fluid.gravity_ramp_s));
-    let mut failure = checks.check(solver.particles(), 0, 0.0).err();
-    while failure.is_none() && !finished(&solver, limits.length) {
-        let stats = match solver.step() {
-            Ok(s) => s,
-            Err(SolverError::Unstable { step, time, what, id, pos }) => {
-                let kind = solver.particles().id.iter().position(|&i| i == id).map(|i| solver.particles().kind[i]);
-                failure = Some(Diagnosis {
-                    check: Check::Finite,
-                    step: step + 1,
-                    time: time + solver.next_dt(),
-                    id,
-                    kind: kind.unwrap_or(Kind::Fluid),
-                    pos,
-                    detail: what,
-                    count: 1,
-                });
-                break;
-            }
-            Err(e) => return Err(StressError::Solver(e)),
-        };
-        failure = checks.check(solver.particles(), solver.steps(), solver.time()).err();
-        if failure.is_none() {
-            failure = checks.guard_check(solver.particles(), &stats, solver.steps(), solver.time());
-        }
-        if failure.is_none() {
-            meter.after_step(&solver, stats.kinetic_energy, stats.dt, stats.max_speed);
-            failure = limits.max_ke.and_then(|bound| meter.kinetic_check(solver.particles(), bound));
-        }
-    }
-    let (through_walls, lost) = checks.counts(solver.particles());
-    let figures = meter.finish(solver.particles(), failure.is_none(), through_walls, lost);
-    let courant = variant.dt.unwrap_or(figures.dt_max) * courant_per_s(scene);
-    Ok((RunReport { variant: *variant, figures, courant, failure }, solver))
+    threads: Option<usize>,
+) -> Result<(RunReport, Particles<D>), StressError> {
+    let mut comm = LocalComm::world(1).pop().expect("one rank");
+    let cfg = RunConfig { threads, ..RunConfig::default() };
+    let (report, state) = run_variant::<_, D>(&mut comm, scene, variant, limits, &cfg)?;
+    Ok((report, state.expect("rank 0 gathers the state")))
 }
 
-/// Replays `variant` of `scene` (deterministic: the same steps as the failed run) and
-/// writes, for the state after each of the `steps` steps before the failure and after the
-/// failing step, the failing particle and every particle within r_c of it to `path`: step,
-/// time, the Δt the next step takes, the largest pressure change of the last sweep of the
-/// step that led there, who (particle or neighbour), id, kind, distance in dx, position,
-/// velocity, p and ρ.
+/// Runs one variant on this rank of `comm` (collective); every rank gets the report.
+pub fn run_on<C: Comm + ?Sized>(
+    comm: &mut C,
+    scene: &Scene,
+    variant: &Variant,
+    limits: &Limits,
+    cfg: &RunConfig,
+) -> Result<RunReport, StressError> {
+    match scene.simulation.dimension {
+        2 => run_variant::<C, 2>(comm, scene, variant, limits, cfg).map(|(r, _)| r),
+        3 => run_variant::<C, 3>(comm, scene, variant, limits, cfg).map(|(r, _)| r),
+        d => Err(CheckError::new("simulation.dimension", format!("must be 2 or 3, not {d}")).into()),
+    }
+}
+
+/// [`run_on`] in `D` dimensions, also giving rank 0 every particle of the final state.
+fn run_variant<C: Comm + ?Sized, const D: usize>(
+    comm: &mut C,
+    scene: &Scene,
+    variant: &Variant,
+    limits: &Limits,
+    cfg: &RunConfig,
+) -> Result<(RunReport, Option<Particles<D>>), StressError> {
+    let scene = &variant.apply(scene);
+    let mut run = Run::<C, D>::new(comm, scene, cfg)?;
+    let mut checks = Checks::new(scene, &mut run, limits)?;
+    let failure = match run.advance_until(limits.stop(), &mut [&mut checks]) {
+        Ok(()) => checks.failure.take(),
+        Err(RunError::Solver(SolverError::Unstable { step, time, what, id, pos })) => Some(Diagnosis {
+            check: Check::Finite,
+            step: step + 1,
+            time: time + run.solver.next_dt(),
+            id,
+            kind: Kind::Fluid,
+            pos,
+            detail: what,
+            count: 1,
+        }),
+        Err(e) => return Err(e.into()),
+    };
+    let survey = checks.survey(&mut run)?;
+    let figures = checks.meter.finish(&mut run, failure.is_none(), survey.through, survey.outside)?;
+    let courant = variant.dt.unwrap_or(figures.dt_max) * courant_per_s(scene);
+    let (solver, comm) = run.parts();
+    let state = gather_particles(comm, solver)?;
+    Ok((RunReport { variant: *variant, figures, courant, failure }, state))
+}
+
+/// Replays `variant` of `scene` on one in-process rank (deterministic: the same steps as
+/// the failed run on any number of ranks) and writes, for the state after each of the
+/// `steps` steps before the failure and after the failing step, the failing particle and
+/// every particle within r_c of it to `path`: step, time, the Δt the next step takes, the
+/// largest pressure change of the last sweep of the step that led there, who (particle or
+/// neighbour), id, kind, distance in dx, position, velocity, p and ρ.
 pub fn dump_failure(
     scene: &Scene,
     variant: &Variant,
     failure: &Diagnosis,
     steps: u64,
-    pool: Option<&Arc<ThreadPool>>,
     path: &Path,
 ) -> Result<(), StressError> {
-    match scene.simulation.dimension {
-        2 => dump_dim::<2>(scene, variant, failure, steps, pool, path),
-        _ => dump_dim::<3>(scene, variant, failure, steps, pool, path),
-    }
-}
-
-fn dump_dim<const D: usize>(
-    scene: &Scene,
-    variant: &Variant,
-    failure: &Diagnosis,
-    steps: u64,
-    pool: Option<&Arc<ThreadPool>>,
-    path: &Path,
-) -> Result<(), StressError> {
+    let mut comm = LocalComm::world(1).pop().expect("one rank");
     let scene = &variant.apply(scene);
-    let (mut solver, _) = setup::solver::<D>(scene)?;
-    if let Some(p) = pool {
-        solver.set_pool(p.clone());
-    }
-    let dx = scene.simulation.dx_m;
-    let support = solver.constants().kernel.support();
-    let axes: Vec<&str> = (0..D).map(|k| crate::containment::axis_name(k, D)).collect();
-    let mut csv = format!(
-        "step,time_s,dt_s,sweep_change_pa,who,id,kind,r_over_dx,{},{},p_pa,rho_kg_m3\n",
-        axes.iter().map(|a| format!("{a}_m")).collect::<Vec<_>>().join(","),
-        axes.iter().map(|a| format!("u{a}_m_s")).collect::<Vec<_>>().join(",")
-    );
-    let first = failure.step.saturating_sub(steps);
-    let mut sweep_change = 0.0;
-    loop {
-        if solver.steps() >= first {
-            let ps = solver.particles();
-            let n = solver.sub.n_owned();
-            let Some(i) = (0..n).find(|&i| ps.id[i] == failure.id) else { break };
-            let xi = ps.pos[i];
-            let mut near: Vec<(f64, usize)> =
-                (0..n).map(|j| ((ps.pos[j] - xi).norm(), j)).filter(|&(r, j)| j == i || r < support).collect();
-            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(ps.id[a.1].cmp(&ps.id[b.1])));
-            for (r, j) in near {
-                let who = if j == i { "particle" } else { "neighbour" };
-                let x: Vec<String> = ps.pos[j].0.iter().map(|v| format!("{v:.9e}")).collect();
-                let u: Vec<String> = ps.vel[j].0.iter().map(|v| format!("{v:.9e}")).collect();
-                let _ = writeln!(
-                    csv,
-                    "{},{:.9e},{:.6e},{:.6e},{who},{},{},{:.4},{},{},{:.9e},{:.9e}",
-                    solver.steps(),
-                    solver.time(),
-                    solver.next_dt(),
-                    sweep_change,
-                    ps.id[j],
-                    ps.kind[j].name(),
-                    r / dx,
-                    x.join(","),
-                    u.join(","),
-                    ps.p[j],
-                    ps.rho[j]
-                );
-            }
-        }
-        if solver.steps() >= failure.step {
-            break;
-        }
-        match solver.step() {
-            Ok(stats) => sweep_change = stats.sweep_change,
-            Err(_) => break,
-        }
-    }
+    let csv = match scene.simulation.dimension {
+        2 => dump_dim::<2>(&mut comm, scene, failure, steps)?,
+        _ => dump_dim::<3>(&mut comm, scene, failure, steps)?,
+    };
     write_atomic(path, csv.as_bytes())?;
     Ok(())
 }
 
-fn finished<const D: usize>(solver: &Solver<D>, length: Length) -> bool {
-    match length {
-        Length::Until(t) => solver.time() >= t - 1e-3 * solver.next_dt(),
-        Length::Steps(n) => solver.steps() >= n,
+fn dump_dim<const D: usize>(
+    comm: &mut LocalComm,
+    scene: &Scene,
+    failure: &Diagnosis,
+    steps: u64,
+) -> Result<String, StressError> {
+    let mut run = Run::<LocalComm, D>::new(comm, scene, &RunConfig::default())?;
+    let axes: Vec<&str> = (0..D).map(|k| crate::containment::axis_name(k, D)).collect();
+    let header = format!(
+        "step,time_s,dt_s,sweep_change_pa,who,id,kind,r_over_dx,{},{},p_pa,rho_kg_m3\n",
+        axes.iter().map(|a| format!("{a}_m")).collect::<Vec<_>>().join(","),
+        axes.iter().map(|a| format!("u{a}_m_s")).collect::<Vec<_>>().join(",")
+    );
+    let mut dump = Neighbourhood { failure, first: failure.step.saturating_sub(steps), csv: header };
+    dump.write(&run.solver, 0.0);
+    // the replay ends at the failing step, or earlier where the failure stopped it
+    let stop = Stop { end_time: f64::INFINITY, max_steps: Some(failure.step) };
+    match run.advance_until(stop, &mut [&mut dump]) {
+        Ok(()) | Err(RunError::Solver(_)) => Ok(dump.csv),
+        Err(e) => Err(e.into()),
     }
 }
 
-/// The per-step checks of a scene.
+/// The observer of [`dump_failure`]: one block of rows per step from `first` on.
+struct Neighbourhood<'a> {
+    failure: &'a Diagnosis,
+    first: u64,
+    csv: String,
+}
+
+impl Neighbourhood<'_> {
+    fn write<const D: usize>(&mut self, solver: &Solver<D>, sweep_change: f64) {
+        if solver.steps() < self.first {
+            return;
+        }
+        let dx = solver.params().dx;
+        let support = solver.constants().kernel.support();
+        let ps = solver.particles();
+        let n = solver.sub.n_owned();
+        let Some(i) = (0..n).find(|&i| ps.id[i] == self.failure.id) else { return };
+        let xi = ps.pos[i];
+        let mut near: Vec<(f64, usize)> =
+            (0..n).map(|j| ((ps.pos[j] - xi).norm(), j)).filter(|&(r, j)| j == i || r < support).collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(ps.id[a.1].cmp(&ps.id[b.1])));
+        for (r, j) in near {
+            let who = if j == i { "particle" } else { "neighbour" };
+            let x: Vec<String> = ps.pos[j].0.iter().map(|v| format!("{v:.9e}")).collect();
+            let u: Vec<String> = ps.vel[j].0.iter().map(|v| format!("{v:.9e}")).collect();
+            let _ = writeln!(
+                self.csv,
+                "{},{:.9e},{:.6e},{:.6e},{who},{},{},{:.4},{},{},{:.9e},{:.9e}",
+                solver.steps(),
+                solver.time(),
+                solver.next_dt(),
+                sweep_change,
+                ps.id[j],
+                ps.kind[j].name(),
+                r / dx,
+                x.join(","),
+                u.join(","),
+                ps.p[j],
+                ps.rho[j]
+            );
+        }
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Neighbourhood<'_> {
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
+        self.write(&run.solver, stats.sweep_change);
+        Ok(Control::Continue)
+    }
+}
+
+/// A check's worst offender on one rank (or of all ranks, combined).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Candidate {
+    /// Position of the check in [`CHECK_ORDER`].
+    check: usize,
+    /// Larger is worse; ties go to the lower id.
+    worse: f64,
+    id: u64,
+    kind: Kind,
+    pos: Vec<f64>,
+    /// |u|, depth, speed cut: what the detail reports.
+    value: f64,
+    count: usize,
+}
+
+/// The checks in the order they are made (the first that fails is reported).
+const CHECK_ORDER: [Check; 6] =
+    [Check::Finite, Check::Speed, Check::Wall, Check::Domain, Check::Guard, Check::KineticEnergy];
+
+/// The per-step checks of a run and its meter, as an observer of the run's loop: each rank
+/// checks its own particles, rank 0 combines the candidates in check order and every rank
+/// learns the verdict, so all stop at the same step with the same diagnosis.
 struct Checks<const D: usize> {
-    dx: f64,
     speed_bound: f64,
-    walls: Walls<D>,
     domain: Domain<D>,
+    dx: f64,
+    max_ke: Option<f64>,
+    meter: Meter,
+    failure: Option<Diagnosis>,
 }
 
 impl<const D: usize> Checks<D> {
-    fn new(scene: &Scene, domain: Domain<D>) -> Self {
-        Self {
-            dx: scene.simulation.dx_m,
+    fn new<C: Comm + ?Sized>(scene: &Scene, run: &mut Run<'_, C, D>, limits: &Limits) -> Result<Self, RunError> {
+        let meter = Meter::new(scene, run, limits.settle_time.unwrap_or(scene.fluid.gravity_ramp_s))?;
+        Ok(Self {
             speed_bound: SPEED_BOUND * (2.0 * scene.fluid.gravity_m_s2 * setup::fluid_height(scene)).sqrt(),
-            walls: Walls::new(scene, domain),
-            domain,
-        }
-    }
-
-    /// All checks on the particles after `step` steps at `time`; the first failing one.
-    fn check(&self, ps: &Particles<D>, step: u64, time: f64) -> Result<(), Diagnosis> {
-        let fail = |check, i: usize, detail: String, count| Diagnosis {
-            check,
-            step,
-            time,
-            id: ps.id[i],
-            kind: ps.kind[i],
-            pos: ps.pos[i].0.to_vec(),
-            detail,
-            count,
-        };
-        let non_finite = |i: usize| {
-            [
-                ("x", ps.pos[i].is_finite()),
-                ("u", ps.vel[i].is_finite()),
-                ("p", ps.p[i].is_finite()),
-                ("ρ", ps.rho[i].is_finite()),
-            ]
-            .into_iter()
-            .find(|(_, ok)| !ok)
-            .map(|(field, _)| field)
-        };
-        let bad: Vec<usize> = (0..ps.len()).filter(|&i| non_finite(i).is_some()).collect();
-        if let Some(&i) = bad.first() {
-            let field = non_finite(i).unwrap_or("state");
-            return Err(fail(Check::Finite, i, format!("non-finite {field}"), bad.len()));
-        }
-        let fluid = || (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Fluid);
-        let fast: Vec<usize> = fluid().filter(|&i| ps.vel[i].norm() > self.speed_bound).collect();
-        if let Some(&i) = fast.iter().max_by(|&&a, &&b| ps.vel[a].norm().total_cmp(&ps.vel[b].norm())) {
-            let detail = format!(
-                "|u| = {:.3e} m/s above the bound {:.3} m/s = {SPEED_BOUND} √(2 g H)",
-                ps.vel[i].norm(),
-                self.speed_bound
-            );
-            return Err(fail(Check::Speed, i, detail, fast.len()));
-        }
-        let survey = self.walls.survey(ps, ps.len());
-        if let Some(w) = &survey.worst {
-            let detail =
-                format!("centre {:.3} dx behind the {} (past its wall layer at dx/2)", w.depth_m / self.dx, w.wall);
-            let i = (0..ps.len()).find(|&i| ps.id[i] == w.id).unwrap_or(0);
-            return Err(fail(Check::Wall, i, detail, survey.through));
-        }
-        let lost: Vec<usize> = fluid().filter(|&i| self.walls.outside_domain(ps.pos[i])).collect();
-        if let Some(&i) = lost.first() {
-            let detail =
-                format!("left the domain box {} … {}", coordinates(&self.domain.lo.0), coordinates(&self.domain.hi.0));
-            return Err(fail(Check::Domain, i, detail, lost.len()));
-        }
-        Ok(())
-    }
-
-    /// The `guard` check: the wall guard may hold at most [`GUARD_SHARE`] of the fluid in
-    /// one step (`stats` of the step just taken).
-    fn guard_check(&self, ps: &Particles<D>, stats: &StepStats, step: u64, time: f64) -> Option<Diagnosis> {
-        let fluid = ps.kind.iter().filter(|k| **k == Kind::Fluid).count();
-        if (stats.guarded as f64) <= GUARD_SHARE * fluid as f64 {
-            return None;
-        }
-        let id = stats.guarded_most?;
-        let i = ps.id.iter().position(|&j| j == id)?;
-        Some(Diagnosis {
-            check: Check::Guard,
-            step,
-            time,
-            id,
-            kind: ps.kind[i],
-            pos: ps.pos[i].0.to_vec(),
-            detail: format!(
-                "the wall guard held {} of {fluid} fluid particles ({:.1} %, bound {:.0} %) at wall faces, this one most: the pressure no longer holds the fluid off the walls",
-                stats.guarded,
-                100.0 * stats.guarded as f64 / fluid as f64,
-                100.0 * GUARD_SHARE
-            ),
-            count: stats.guarded,
+            domain: run.domain,
+            dx: scene.simulation.dx_m,
+            max_ke: limits.max_ke,
+            meter,
+            failure: None,
         })
     }
 
-    /// Fluid particles through a wall and outside the domain.
-    fn counts(&self, ps: &Particles<D>) -> (usize, usize) {
-        let survey = self.walls.survey(ps, ps.len());
-        (survey.through, survey.outside)
+    /// This rank's worst offender of each failing check.
+    fn candidates<C: Comm + ?Sized>(&self, run: &Run<'_, C, D>, stats: Option<&StepStats>) -> Vec<Candidate> {
+        let ps = run.solver.particles();
+        let n = run.solver.sub.n_owned();
+        let mut out = Vec::new();
+        let mut add = |check: Check, worse: f64, i: usize, value: f64, count: usize| {
+            let check = CHECK_ORDER.iter().position(|&c| c == check).expect("listed");
+            out.push(Candidate {
+                check,
+                worse,
+                id: ps.id[i],
+                kind: ps.kind[i],
+                pos: ps.pos[i].0.to_vec(),
+                value,
+                count,
+            });
+        };
+        let finite =
+            |i: usize| ps.pos[i].is_finite() && ps.vel[i].is_finite() && ps.p[i].is_finite() && ps.rho[i].is_finite();
+        let bad: Vec<usize> = (0..n).filter(|&i| !finite(i)).collect();
+        if let Some(&i) = bad.iter().min_by_key(|&&i| ps.id[i]) {
+            add(Check::Finite, -(ps.id[i] as f64), i, 0.0, bad.len());
+        }
+        let fluid = || (0..n).filter(|&i| ps.kind[i] == Kind::Fluid);
+        let fast: Vec<usize> = fluid().filter(|&i| ps.vel[i].norm() > self.speed_bound).collect();
+        if let Some(&i) = fast.iter().max_by(|&&a, &&b| ps.vel[a].norm().total_cmp(&ps.vel[b].norm())) {
+            add(Check::Speed, ps.vel[i].norm(), i, ps.vel[i].norm(), fast.len());
+        }
+        let survey = run.walls.survey(ps, n);
+        if let Some(w) = &survey.worst
+            && let Some(i) = (0..n).find(|&i| ps.id[i] == w.id)
+        {
+            add(Check::Wall, w.depth_m, i, w.depth_m, survey.through);
+        }
+        let lost: Vec<usize> = fluid().filter(|&i| run.walls.outside_domain(ps.pos[i])).collect();
+        if let Some(&i) = lost.iter().min_by_key(|&&i| ps.id[i]) {
+            add(Check::Domain, -(ps.id[i] as f64), i, 0.0, lost.len());
+        }
+        if let Some(stats) = stats
+            && (stats.guarded as f64) > GUARD_SHARE * self.meter.fluid as f64
+            && let Some((id, cut)) = stats.guarded_most
+            && let Some(i) = (0..n).find(|&i| ps.id[i] == id)
+        {
+            add(Check::Guard, cut, i, cut, stats.guarded);
+        }
+        if let Some(bound) = self.max_ke
+            && self.meter.settled_energy.is_some()
+            && self.meter.ke_end > bound
+            && let Some(i) = fluid().max_by(|&a, &b| ps.vel[a].norm2().total_cmp(&ps.vel[b].norm2()))
+        {
+            add(Check::KineticEnergy, ps.vel[i].norm(), i, ps.vel[i].norm(), 1);
+        }
+        out
+    }
+
+    /// Collective: every rank's candidates combined on rank 0 into the first failing
+    /// check's diagnosis, sent back to all.
+    fn verdict<C: Comm + ?Sized>(
+        &self,
+        run: &mut Run<'_, C, D>,
+        stats: Option<&StepStats>,
+    ) -> Result<Option<Diagnosis>, RunError> {
+        let mine = self.candidates(run, stats);
+        let (step, time) = (run.solver.steps(), run.solver.time());
+        let comm = run.comm();
+        let all: Vec<Candidate> = if comm.size() == 1 {
+            mine
+        } else {
+            let encoded = serde_json::to_vec(&mine).map_err(|e| RunError::Invariant(format!("checks: {e}")))?;
+            let combined = match comm.gather(encoded)? {
+                Some(parts) => {
+                    let all: Vec<Candidate> = parts
+                        .iter()
+                        .flat_map(|p| serde_json::from_slice::<Vec<Candidate>>(p).unwrap_or_default())
+                        .collect();
+                    serde_json::to_vec(&all).unwrap_or_default()
+                }
+                None => Vec::new(),
+            };
+            serde_json::from_slice(&comm.broadcast(combined)?)
+                .map_err(|e| RunError::Invariant(format!("checks: {e}")))?
+        };
+        let Some(first) = all.iter().map(|c| c.check).min() else { return Ok(None) };
+        let of_check: Vec<&Candidate> = all.iter().filter(|c| c.check == first).collect();
+        let count =
+            if CHECK_ORDER[first] == Check::Guard { of_check[0].count } else { of_check.iter().map(|c| c.count).sum() };
+        let worst = of_check
+            .iter()
+            .copied()
+            .max_by(|a, b| a.worse.total_cmp(&b.worse).then(b.id.cmp(&a.id)))
+            .expect("one at least");
+        Ok(Some(self.diagnose(CHECK_ORDER[first], worst, count, step, time)))
+    }
+
+    fn diagnose(&self, check: Check, c: &Candidate, count: usize, step: u64, time: f64) -> Diagnosis {
+        let detail = match check {
+            Check::Finite => "non-finite state".to_string(),
+            Check::Speed => format!(
+                "|u| = {:.3e} m/s above the bound {:.3} m/s = {SPEED_BOUND} √(2 g H)",
+                c.value, self.speed_bound
+            ),
+            Check::Wall => {
+                format!("centre {:.3} dx behind a wall face (past its wall layer at dx/2)", c.value / self.dx)
+            }
+            Check::Domain => {
+                format!("left the domain box {} … {}", coordinates(&self.domain.lo.0), coordinates(&self.domain.hi.0))
+            }
+            Check::Guard => format!(
+                "the wall guard held {count} of {} fluid particles ({:.1} %, bound {:.0} %) at wall faces, this one most: the pressure no longer holds the fluid off the walls",
+                self.meter.fluid,
+                100.0 * count as f64 / self.meter.fluid as f64,
+                100.0 * GUARD_SHARE
+            ),
+            Check::KineticEnergy => format!(
+                "KE/(M g H) = {:.5e} above the bound {:.3e}; the fastest, |u| = {:.3e} m/s,",
+                self.meter.ke_end,
+                self.max_ke.unwrap_or(0.0),
+                c.value
+            ),
+        };
+        Diagnosis { check, step, time, id: c.id, kind: c.kind, pos: c.pos.clone(), detail, count }
+    }
+
+    /// Collective: fluid through walls and outside the domain, all ranks together.
+    fn survey<C: Comm + ?Sized>(&self, run: &mut Run<'_, C, D>) -> Result<crate::containment::Survey, RunError> {
+        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
+        crate::containment::combine_surveys(run.comm(), &local, D)
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Checks<D> {
+    fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.failure = self.verdict(run, None)?;
+        Ok(())
+    }
+
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
+        if self.failure.is_some() {
+            return Ok(Control::Stop);
+        }
+        self.meter.after_step(run, stats)?;
+        // the meter's KE of this step decides the `ke` check
+        self.failure = self.verdict(run, Some(stats))?;
+        if self.failure.is_some() {
+            // figures stop at the last step that passed
+            self.meter.rewind();
+            return Ok(Control::Stop);
+        }
+        self.meter.commit();
+        Ok(Control::Continue)
     }
 }
 
@@ -790,7 +924,7 @@ fn still_surface(scene: &Scene) -> Option<f64> {
     (filled && !obstacles).then(|| block.surface_m.unwrap_or(block.max_m[d - 1]))
 }
 
-/// Figures accumulated over a run.
+/// Figures accumulated over a run (collective: sums over ranks).
 struct Meter {
     settle: f64,
     rho0: f64,
@@ -801,6 +935,17 @@ struct Meter {
     dx: f64,
     surface: Option<f64>,
     settled_energy: Option<f64>,
+    /// Figures up to the last step that passed every check, and of the step being checked.
+    passed: Progress,
+    current: Progress,
+    noise: Option<Noise>,
+    fluid: usize,
+    ke_end: f64,
+}
+
+/// The figures that move with each step.
+#[derive(Clone, Copy, Debug, Default)]
+struct Progress {
     steps: u64,
     time: f64,
     dt_min: f64,
@@ -809,15 +954,16 @@ struct Meter {
     ke_max: f64,
     energy_end: f64,
     max_speed: f64,
-    noise: Option<Noise>,
-    fluid: usize,
 }
 
 impl Meter {
-    fn new<const D: usize>(scene: &Scene, solver: &Solver<D>, settle: f64) -> Self {
-        let ps = solver.particles();
-        let fluid = ps.kind.iter().filter(|&&k| k == Kind::Fluid).count();
-        let mass = solver.constants().mass;
+    fn new<C: Comm + ?Sized, const D: usize>(
+        scene: &Scene,
+        run: &mut Run<'_, C, D>,
+        settle: f64,
+    ) -> Result<Self, RunError> {
+        let fluid = run.counts.fluid;
+        let mass = run.solver.constants().mass;
         let (g, h) = (scene.fluid.gravity_m_s2, setup::fluid_height(scene));
         let mut m = Self {
             settle,
@@ -828,125 +974,135 @@ impl Meter {
             dx: scene.simulation.dx_m,
             surface: still_surface(scene),
             settled_energy: None,
-            steps: 0,
-            time: 0.0,
-            dt_min: f64::INFINITY,
-            dt_max: 0.0,
-            ke_end: 0.0,
-            ke_max: 0.0,
-            energy_end: 0.0,
-            max_speed: 0.0,
+            passed: Progress { dt_min: f64::INFINITY, ..Progress::default() },
+            current: Progress::default(),
             noise: None,
             fluid,
+            ke_end: 0.0,
         };
-        let ke = kinetic_energy(ps, mass);
-        m.ke_end = ke / m.scale;
-        m.energy_end = m.energy(ps, ke);
+        let [ke, pe] = m.energies(run)?;
+        m.passed.ke_end = ke / m.scale;
+        m.passed.energy_end = (ke + pe) / m.scale;
+        m.ke_end = m.passed.ke_end;
         if settle <= 0.0 {
-            m.settled(ps, ke);
+            m.settled_energy = Some(m.passed.energy_end);
+            m.passed.ke_max = m.passed.ke_end;
+            m.sample_noise(run)?;
         }
-        m
+        m.current = m.passed;
+        Ok(m)
     }
 
-    /// (KE + Σ m g z) / (M g H).
-    fn energy<const D: usize>(&self, ps: &Particles<D>, ke: f64) -> f64 {
-        let pe: f64 =
-            (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Fluid).map(|i| self.mass * self.g * ps.pos[i].z()).sum();
-        (ke + pe) / self.scale
+    /// Collective: kinetic and potential energy of the fluid, summed over ranks.
+    fn energies<C: Comm + ?Sized, const D: usize>(&self, run: &mut Run<'_, C, D>) -> Result<[f64; 2], RunError> {
+        let ps = run.solver.particles();
+        let n = run.solver.sub.n_owned();
+        let fluid = || (0..n).filter(|&i| ps.kind[i] == Kind::Fluid);
+        let mut e = [
+            fluid().map(|i| 0.5 * self.mass * ps.vel[i].norm2()).sum::<f64>(),
+            fluid().map(|i| self.mass * self.g * ps.pos[i].z()).sum::<f64>(),
+        ];
+        run.comm().sum(&mut e)?;
+        Ok(e)
     }
 
-    fn settled<const D: usize>(&mut self, ps: &Particles<D>, ke: f64) {
-        self.settled_energy = Some(self.energy(ps, ke));
-        self.ke_max = ke / self.scale;
-        self.sample_noise(ps);
-    }
-
-    fn after_step<const D: usize>(&mut self, solver: &Solver<D>, ke: f64, dt: f64, max_speed: f64) {
-        let ps = solver.particles();
-        self.steps = solver.steps();
-        self.time = solver.time();
-        self.dt_min = self.dt_min.min(dt);
-        self.dt_max = self.dt_max.max(dt);
-        self.ke_end = ke / self.scale;
-        self.max_speed = max_speed;
-        if self.time < self.settle - 1e-9 * dt {
-            return;
+    fn after_step<C: Comm + ?Sized, const D: usize>(
+        &mut self,
+        run: &mut Run<'_, C, D>,
+        stats: &StepStats,
+    ) -> Result<(), RunError> {
+        let c = &mut self.current;
+        *c = self.passed;
+        c.steps = run.solver.steps();
+        c.time = run.solver.time();
+        c.dt_min = c.dt_min.min(stats.dt);
+        c.dt_max = c.dt_max.max(stats.dt);
+        c.ke_end = stats.kinetic_energy / self.scale;
+        c.max_speed = stats.max_speed;
+        self.ke_end = c.ke_end;
+        if c.time < self.settle - 1e-9 * stats.dt {
+            return Ok(());
         }
+        let [ke, pe] = self.energies(run)?;
+        let energy = (ke + pe) / self.scale;
         if self.settled_energy.is_none() {
-            self.settled(ps, ke);
+            self.settled_energy = Some(energy);
+            self.current.ke_max = ke / self.scale;
+            self.sample_noise(run)?;
         }
-        self.ke_max = self.ke_max.max(self.ke_end);
-        if self.steps % NOISE_INTERVAL == 0 {
-            self.sample_noise(ps);
+        let c = &mut self.current;
+        c.ke_max = c.ke_max.max(c.ke_end);
+        c.energy_end = energy;
+        if c.steps % NOISE_INTERVAL == 0 {
+            self.sample_noise(run)?;
         }
-        self.energy_end = self.energy(ps, ke);
+        Ok(())
     }
 
-    /// The `ke` check after settling: KE / (M g H) of the last step within `bound`; the
-    /// diagnosis names the fastest fluid particle.
-    fn kinetic_check<const D: usize>(&self, ps: &Particles<D>, bound: f64) -> Option<Diagnosis> {
-        if self.settled_energy.is_none() || self.ke_end <= bound {
-            return None;
-        }
-        let fluid = (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Fluid);
-        let i = fluid.max_by(|&a, &b| ps.vel[a].norm2().total_cmp(&ps.vel[b].norm2()))?;
-        Some(Diagnosis {
-            check: Check::KineticEnergy,
-            step: self.steps,
-            time: self.time,
-            id: ps.id[i],
-            kind: ps.kind[i],
-            pos: ps.pos[i].0.to_vec(),
-            detail: format!(
-                "KE/(M g H) = {:.5e} above the bound {bound:.3e}; the fastest, |u| = {:.3e} m/s,",
-                self.ke_end,
-                ps.vel[i].norm()
-            ),
-            count: 1,
-        })
+    fn commit(&mut self) {
+        self.passed = self.current;
     }
 
-    /// Standard deviation of p − ρ0 g (H_s − z) over fluid deeper than 3 dx.
-    fn sample_noise<const D: usize>(&mut self, ps: &Particles<D>) {
-        let Some(surface) = self.surface else { return };
-        let e = crate::study::hydrostatic_error(ps, self.rho0, self.g, surface, NOISE_MIN_DEPTH_DX * self.dx);
-        if e.particles == 0 {
-            return;
+    fn rewind(&mut self) {
+        self.current = self.passed;
+    }
+
+    /// Collective: the standard deviation of p − ρ0 g (H_s − z) over fluid deeper than 3 dx,
+    /// from every particle gathered on rank 0 in id order (so it is the same on any
+    /// decomposition), sent back to all.
+    fn sample_noise<C: Comm + ?Sized, const D: usize>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        let Some(surface) = self.surface else { return Ok(()) };
+        let (solver, comm) = run.parts();
+        let all = gather_particles(comm, solver)?;
+        let found = all
+            .map(|ps| crate::study::hydrostatic_error(&ps, self.rho0, self.g, surface, NOISE_MIN_DEPTH_DX * self.dx));
+        let mut v = found.map_or([0.0, 0.0], |e| [e.noise, e.particles as f64]);
+        if comm.size() > 1 {
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let back = comm.broadcast(bytes)?;
+            for (k, c) in back.chunks_exact(8).take(2).enumerate() {
+                v[k] = f64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
+            }
         }
-        let (pa, n) = (e.noise, e.particles);
+        let [pa, n] = v;
+        if n == 0.0 {
+            return Ok(());
+        }
         let relative = pa / (self.rho0 * self.g * surface.max(self.dx));
         let max_relative = self.noise.map_or(relative, |o| o.max_relative.max(relative));
-        self.noise = Some(Noise { pa, relative, max_relative, particles: n });
+        self.noise = Some(Noise { pa, relative, max_relative, particles: n as usize });
+        Ok(())
     }
 
     /// The figures; the noise is sampled once more at the end of a stable run.
-    fn finish<const D: usize>(mut self, ps: &Particles<D>, stable: bool, through_walls: usize, lost: usize) -> Figures {
+    fn finish<C: Comm + ?Sized, const D: usize>(
+        mut self,
+        run: &mut Run<'_, C, D>,
+        stable: bool,
+        through_walls: usize,
+        lost: usize,
+    ) -> Result<Figures, RunError> {
         if stable && self.settled_energy.is_some() {
-            self.sample_noise(ps);
+            self.sample_noise(run)?;
         }
-        if self.dt_max == 0.0 {
-            self.dt_min = 0.0;
-        }
-        let energy_change = self.settled_energy.map_or(0.0, |e| self.energy_end - e);
-        Figures {
-            steps: self.steps,
-            time: self.time,
-            dt_min: self.dt_min,
-            dt_max: self.dt_max,
+        let p = self.passed;
+        let (dt_min, dt_max) = if p.dt_max == 0.0 { (0.0, 0.0) } else { (p.dt_min, p.dt_max) };
+        let energy_change = self.settled_energy.map_or(0.0, |e| p.energy_end - e);
+        Ok(Figures {
+            steps: p.steps,
+            time: p.time,
+            dt_min,
+            dt_max,
             fluid: self.fluid,
-            ke_end: self.ke_end,
-            ke_max: self.ke_max,
+            ke_end: p.ke_end,
+            ke_max: p.ke_max,
             energy_change,
-            max_speed: self.max_speed,
+            max_speed: p.max_speed,
             noise: self.noise,
             through_walls,
             lost,
-        }
+        })
     }
-}
-
-fn kinetic_energy<const D: usize>(ps: &Particles<D>, mass: f64) -> f64 {
-    (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Fluid).map(|i| 0.5 * mass * ps.vel[i].norm2()).sum()
 }
 
 /// Header of `stress.csv`.

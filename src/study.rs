@@ -26,12 +26,14 @@
 //! log-log axes with one curve per solver setting (the points of a curve are its
 //! resolutions).
 
+use crate::driver::{Control, KnockOn, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::output::write_atomic;
 use crate::plot::{Figure, Series, write_png};
 use crate::reference;
 use crate::scene::{GaugeKind, ReferenceFormat, Scene, SceneError, TimeStep};
 use crate::setup;
-use eisph_physics::{Kind, Particles, Solver, probes};
+use eisph_physics::{Kind, Particles, StepStats, probes};
+use eisph_runtime::Comm;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -53,6 +55,14 @@ pub enum StudyError {
     Plot(#[from] crate::plot::PlotError),
     #[error("{0}")]
     Metric(String),
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl KnockOn for StudyError {
+    fn is_knock_on(&self) -> bool {
+        matches!(self, StudyError::Run(e) if e.is_knock_on())
+    }
 }
 
 /// What a variant's error is measured against.
@@ -221,15 +231,15 @@ pub struct Outcome {
     pub failure: String,
 }
 
-/// Runs the study and writes `study.csv` and `pareto.png` into `out`.
+/// Runs the study on `ranks` ranks (or under MPI) and writes `study.csv` and `pareto.png`
+/// into `out`; rank 0 returns the outcomes.
 pub fn study(
     path: &Path,
     vary: &[String],
     metric: Metric,
     out: &Path,
-    threads: Option<usize>,
-    progress: bool,
-) -> Result<Vec<Outcome>, StudyError> {
+    cfg: &StudyConfig,
+) -> Result<Option<Vec<Outcome>>, StudyError> {
     let text = Scene::read(path)?;
     let axes = parse_vary(vary)?;
     let combos = product(&axes);
@@ -248,41 +258,67 @@ pub fn study(
     }
     std::fs::create_dir_all(out)
         .map_err(|source| crate::output::OutputError::Io { path: out.to_path_buf(), source })?;
-    let pool = match threads {
-        Some(n) => Some(std::sync::Arc::new(
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| StudyError::Metric(format!("worker pool: {e}")))?,
-        )),
-        None => None,
-    };
-    let mut outcomes = Vec::new();
-    for (k, (scene, overrides)) in scenes.iter().zip(&combos).enumerate() {
-        let label: Vec<String> = overrides.iter().map(|(a, b)| format!("{a}={b}")).collect();
-        if progress {
-            eprintln!("[{}/{}] {} ...", k + 1, scenes.len(), label.join(" "));
+    on_ranks(cfg.ranks, &StudyJob { path, axes: &axes, combos: &combos, scenes: &scenes, metric, out, cfg })
+}
+
+/// How a study runs: ranks, threads, progress lines.
+#[derive(Clone, Debug, Default)]
+pub struct StudyConfig {
+    /// In-process ranks (ignored under MPI, where each process is a rank).
+    pub ranks: Option<usize>,
+    /// Worker threads per rank.
+    pub threads: Option<usize>,
+    pub progress: bool,
+}
+
+struct StudyJob<'a> {
+    path: &'a Path,
+    axes: &'a [(String, Vec<String>)],
+    combos: &'a [Vec<(String, String)>],
+    scenes: &'a [Scene],
+    metric: Metric,
+    out: &'a Path,
+    cfg: &'a StudyConfig,
+}
+
+impl RankJob for StudyJob<'_> {
+    type Output = Vec<Outcome>;
+    type Error = StudyError;
+
+    fn run<C: Comm>(&self, comm: &mut C) -> Result<Option<Vec<Outcome>>, StudyError> {
+        let root = comm.rank() == 0;
+        let run_cfg = RunConfig { threads: self.cfg.threads, ..RunConfig::default() };
+        let mut outcomes = Vec::new();
+        for (k, (scene, overrides)) in self.scenes.iter().zip(self.combos).enumerate() {
+            let label: Vec<String> = overrides.iter().map(|(a, b)| format!("{a}={b}")).collect();
+            if root && self.cfg.progress {
+                eprintln!("[{}/{}] {} ...", k + 1, self.scenes.len(), label.join(" "));
+            }
+            let o = match scene.simulation.dimension {
+                2 => run_variant::<C, 2>(comm, scene, overrides, self.metric, &run_cfg)?,
+                _ => run_variant::<C, 3>(comm, scene, overrides, self.metric, &run_cfg)?,
+            };
+            let Some(o) = o else { continue };
+            if self.cfg.progress {
+                eprintln!(
+                    "    {} error {:.4e}, {:.1} s wall, {} steps, {:.3} µs/particle/step{}",
+                    o.metric,
+                    o.error,
+                    o.wall_s,
+                    o.steps,
+                    o.us_per_particle_step,
+                    if o.failure.is_empty() { String::new() } else { format!(" — {}", o.failure) }
+                );
+            }
+            outcomes.push(o);
+            write_csv(&self.out.join("study.csv"), self.axes, &outcomes)?;
         }
-        let o = match scene.simulation.dimension {
-            2 => run_variant::<2>(scene, overrides, metric, pool.clone())?,
-            _ => run_variant::<3>(scene, overrides, metric, pool.clone())?,
-        };
-        if progress {
-            eprintln!(
-                "    {} error {:.4e}, {:.1} s wall, {} steps, {:.3} µs/particle/step{}",
-                o.metric,
-                o.error,
-                o.wall_s,
-                o.steps,
-                o.us_per_particle_step,
-                if o.failure.is_empty() { String::new() } else { format!(" — {}", o.failure) }
-            );
+        if !root {
+            return Ok(None);
         }
-        outcomes.push(o);
-        write_csv(&out.join("study.csv"), &axes, &outcomes)?;
+        write_pareto(&self.out.join("pareto.png"), self.path, self.axes, &outcomes)?;
+        Ok(Some(outcomes))
     }
-    write_pareto(&out.join("pareto.png"), path, &axes, &outcomes)?;
-    Ok(outcomes)
 }
 
 /// The first front gauge with a front-table reference.
@@ -292,41 +328,66 @@ fn front_gauge(scene: &Scene) -> Option<&crate::scene::Gauge> {
     })
 }
 
-fn run_variant<const D: usize>(
+/// The front gauge's position after every step: the largest x of the fluid of all ranks.
+struct FrontSampler {
+    max_height: Option<f64>,
+    series: Vec<(f64, f64)>,
+}
+
+impl FrontSampler {
+    fn sample<C: Comm + ?Sized, const D: usize>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        let mut x = [probes::front(&run.solver.sub, self.max_height).unwrap_or(f64::NEG_INFINITY)];
+        run.comm().max(&mut x)?;
+        if x[0] > f64::NEG_INFINITY {
+            self.series.push((run.solver.time(), x[0]));
+        }
+        Ok(())
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for FrontSampler {
+    fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.sample(run)
+    }
+
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+        self.sample(run)?;
+        Ok(Control::Continue)
+    }
+}
+
+/// One variant on this rank of `comm` (collective); rank 0 gets its outcome.
+fn run_variant<C: Comm + ?Sized, const D: usize>(
+    comm: &mut C,
     scene: &Scene,
     overrides: &[(String, String)],
     metric: Metric,
-    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
-) -> Result<Outcome, StudyError> {
-    let (mut solver, _) = setup::solver::<D>(scene)?;
-    if let Some(p) = pool {
-        solver.set_pool(p);
-    }
-    let counts = solver.particles().count_by_kind();
-    let particles = solver.particles().len();
+    cfg: &RunConfig,
+) -> Result<Option<Outcome>, StudyError> {
+    let mut run = Run::<C, D>::new(comm, scene, cfg)?;
+    let counts = run.counts;
+    let particles = counts.total;
     let end = scene.simulation.end_time_s;
     let front_def = front_gauge(scene);
-    let mut front = Vec::new();
-    let sample_front = |s: &Solver<D>, front: &mut Vec<(f64, f64)>| {
-        if let Some(x) = probes::front(&s.sub, front_def.and_then(|g| g.max_height_m)) {
-            front.push((s.time(), x));
-        }
-    };
-    if metric == Metric::Front {
-        sample_front(&solver, &mut front);
-    }
+    let mut front = FrontSampler { max_height: front_def.and_then(|g| g.max_height_m), series: Vec::new() };
     let started = Instant::now();
-    let mut failure = String::new();
-    while solver.time() < end - 1e-12 * end {
-        if let Err(e) = solver.step() {
-            failure = e.to_string();
-            break;
-        }
-        if metric == Metric::Front {
-            sample_front(&solver, &mut front);
-        }
-    }
+    let stop = Stop { end_time: end, max_steps: None };
+    let result = if metric == Metric::Front {
+        run.advance_until(stop, &mut [&mut front])
+    } else {
+        run.advance_until(stop, &mut [])
+    };
     let wall_s = started.elapsed().as_secs_f64();
+    let failure = match result {
+        Ok(()) => String::new(),
+        Err(RunError::Solver(e)) => e.to_string(),
+        Err(e) => return Err(e.into()),
+    };
+    let mut bytes = [run.solver.sub.bytes() as f64];
+    run.comm().sum(&mut bytes).map_err(RunError::from)?;
+    let (solver, comm) = run.parts();
+    let all = gather_particles(comm, solver)?;
+    let Some(all) = all else { return Ok(None) };
     let steps = solver.steps();
     let mut error = f64::NAN;
     let mut secondary = f64::NAN;
@@ -339,7 +400,7 @@ fn run_variant<const D: usize>(
                 let data = reference::read_front_table(&scene.resolve(&r.file), &r.series)?;
                 let scale =
                     crate::gauges::Scale::new(r, GaugeKind::Front, scene.fluid.density_kg_m3, scene.fluid.gravity_m_s2);
-                let sim: Vec<(f64, f64)> = front.iter().map(|&p| scale.apply(p)).collect();
+                let sim: Vec<(f64, f64)> = front.series.iter().map(|&p| scale.apply(p)).collect();
                 let f = front_error(&sim, &data);
                 (error, secondary, lead) = (f.shifted, f.raw, f.lead);
             }
@@ -347,31 +408,31 @@ fn run_variant<const D: usize>(
                 let h = setup::fluid_height(scene) + lowest_fluid(scene);
                 let rho0 = scene.fluid.density_kg_m3;
                 let g = scene.fluid.gravity_m_s2;
-                let e = hydrostatic_error(solver.particles(), rho0, g, h, 3.0 * scene.simulation.dx_m);
+                let e = hydrostatic_error(&all, rho0, g, h, 3.0 * scene.simulation.dx_m);
                 error = e.l2;
                 secondary = e.noise / (rho0 * g * setup::fluid_height(scene));
             }
         }
     }
     let steps_f = steps.max(1) as f64;
-    Ok(Outcome {
+    Ok(Some(Outcome {
         overrides: overrides.to_vec(),
         solver: format!("{:?}", scene.pressure.solver).to_lowercase(),
         dx: scene.simulation.dx_m,
         particles,
-        fluid: counts[Kind::Fluid as usize],
+        fluid: counts.fluid,
         steps,
         mean_dt: solver.time() / steps_f,
         wall_s,
         us_per_particle_step: wall_s * 1e6 / (steps_f * particles as f64),
-        bytes_per_particle: solver.sub.bytes() as f64 / particles as f64,
+        bytes_per_particle: bytes[0] / particles as f64,
         metric: if metric == Metric::Front { "front" } else { "hydrostatic" },
         error,
         secondary,
         lead,
         isph_iterations_per_step: solver.solve_iterations() as f64 / steps_f,
         failure,
-    })
+    }))
 }
 
 fn lowest_fluid(scene: &Scene) -> f64 {

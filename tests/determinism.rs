@@ -7,9 +7,9 @@
 mod common;
 
 use common::{State, final_state};
-use eisph::parallel::Split;
 use eisph::run::{RunOptions, run};
 use eisph::scene::Scene;
+use eisph_ranks::Split;
 
 fn run_case(scene: &Scene, name: &str, ranks: usize, split: Option<Split>, threads: usize) -> State {
     let out = std::env::temp_dir().join(format!("eisph-det-{}-{name}-{}", std::process::id(), ranks * 10 + threads));

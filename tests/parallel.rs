@@ -14,15 +14,16 @@
 
 mod common;
 
-use eisph::parallel::{Decomposed, Split, decompose, layout, owned_part};
 use eisph::run::{RunOptions, run};
 use eisph::setup;
 use eisph_decomposition::SliceGrid;
 use eisph_physics::neighbours::CellGrid;
-use eisph_physics::solver::{Exchange, Field, Group, Recorder};
 use eisph_physics::subdomain::Subdomain;
+use eisph_physics::{Exchange, ExchangeError, Field};
 use eisph_physics::{Kind, Particle, Particles, Solver, Vector};
+use eisph_ranks::{Decomposed, Split, decompose, layout, owned_part};
 use eisph_runtime::pool::{Pinning, worker_pool};
+use eisph_runtime::stage::{Group, Recorder};
 use eisph_runtime::{Comm, Event, Trace, run_ranks};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -53,7 +54,7 @@ fn particle_crossing_a_column_and_a_y_cut_lands_once() {
     let owners = run_ranks(4, |mut comm| {
         let rank = comm.rank();
         let all = particles();
-        let mine = eisph::parallel::owned_part(&all, &global, &slices, rank);
+        let mine = eisph_ranks::owned_part(&all, &global, &slices, rank);
         let mut sub = Subdomain::new(mine, global.clone());
         let (grid, border) = layout(&global, &slices.plan(rank));
         sub.set_layout(grid, border);
@@ -182,12 +183,14 @@ struct SlowNetwork<'a, E> {
 }
 
 impl<E> SlowNetwork<'_, E> {
-    fn deliver_after_interior(&self, stage: &'static str, entered: Instant) -> Result<(), String> {
+    fn deliver_after_interior(&self, stage: &'static str, entered: Instant) -> Result<(), ExchangeError> {
         let mut done = self.watched.interior.lock().unwrap();
         while !done.iter().any(|&(s, end)| s == stage && end >= entered) {
             let (d, wait) = self.watched.finished.wait_timeout(done, Duration::from_secs(120)).unwrap();
             if wait.timed_out() {
-                return Err(format!("no interior {stage} task ran while its halo message was in flight"));
+                return Err(ExchangeError::Protocol(format!(
+                    "no interior {stage} task ran while its halo message was in flight"
+                )));
             }
             done = d;
         }
@@ -199,10 +202,10 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
     fn has_halo(&self) -> bool {
         self.inner.has_halo()
     }
-    fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), String> {
+    fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         self.inner.redistribute(sub)
     }
-    fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), String> {
+    fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), ExchangeError> {
         let entered = Instant::now();
         self.inner.exchange_f64(field, border, halo)?;
         self.deliver_after_interior("source_sweep", entered)
@@ -213,18 +216,18 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
         vel_border: &[Vector<D>],
         rho_halo: &mut [f64],
         vel_halo: &mut [Vector<D>],
-    ) -> Result<(), String> {
+    ) -> Result<(), ExchangeError> {
         let entered = Instant::now();
         self.inner.exchange_density_velocity(rho_border, vel_border, rho_halo, vel_halo)?;
         self.deliver_after_interior("density_predict", entered)
     }
-    fn max(&mut self, values: &mut [f64]) -> Result<(), String> {
+    fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
         self.inner.max(values)
     }
-    fn sum(&mut self, values: &mut [f64]) -> Result<(), String> {
+    fn sum(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
         self.inner.sum(values)
     }
-    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), String> {
+    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), ExchangeError> {
         self.inner.sum_i128(values)
     }
 }
@@ -236,8 +239,8 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
 fn interior_tasks_run_while_halo_messages_are_in_flight() {
     let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false")]);
     let steps = 10;
-    let params = setup::params(&scene);
-    let (all, domain) = setup::initial_state::<2>(&scene).expect("setup");
+    let built = setup::build::<2>(&scene).expect("setup");
+    let (params, all, domain) = (built.params, built.particles, built.domain);
     let global = CellGrid::covering(Vector::ZERO, params.kernel(2).support(), domain.lo, domain.hi);
     let slices = decompose(&all, &global, Split { columns: 2, pieces: 1 }).expect("slices");
     let epoch = Instant::now();

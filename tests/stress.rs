@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use eisph::scene::Scene;
 use eisph::stress::{self, Length, Limits, RunReport, StressOptions, Variant};
-use eisph_physics::Solver;
+use eisph_physics::Particles;
 use std::process::Command;
 
 /// hydrostatic_2d at dx = 0.05 (720 fluid particles, H = 0.9 m) with a fixed Δt.
@@ -28,20 +28,19 @@ fn steps(n: u64) -> Limits {
 
 /// Runs a 2-D variant, prints its line, and re-checks the final state of a stable run with
 /// the shared helpers (the stress run checks every step itself).
-fn run_2d(scene: &Scene, variant: Variant, limits: Limits) -> (RunReport, Solver<2>) {
-    let (r, solver) = stress::run_dim::<2>(scene, &variant, &limits, None).expect("the scene builds");
+fn run_2d(scene: &Scene, variant: Variant, limits: Limits) -> (RunReport, Particles<2>) {
+    let (r, state) = stress::run_dim::<2>(scene, &variant, &limits, None).expect("the scene builds");
     println!("{r}");
     let f = &r.figures;
     for v in [f.ke_end, f.ke_max, f.energy_change, f.max_speed, f.dt_max] {
         assert!(v.is_finite(), "non-finite figure: {r}");
     }
-    (r, solver)
+    (r, state)
 }
 
-fn assert_sound(scene: &Scene, r: &RunReport, solver: &Solver<2>, tank_hi: &[f64]) {
+fn assert_sound(scene: &Scene, r: &RunReport, ps: &Particles<2>, tank_hi: &[f64]) {
     assert!(r.stable(), "{r}");
     assert_eq!((r.figures.through_walls, r.figures.lost), (0, 0), "{r}");
-    let ps = solver.particles();
     assert!(all_finite(ps), "non-finite state: {r}");
     assert_eq!(through_tank_walls(ps, &[0.0, 0.0], tank_hi, scene.simulation.dx_m), 0, "{r}");
 }
@@ -55,8 +54,8 @@ fn still_water_20000_steps_keeps_its_pressure_and_stays_still() {
     // doubles about every second and a particle reaches the side wall's layer at step
     // ~10 100 (benches/stress.sh).
     let scene = still_water(3.125e-4);
-    let (r, solver) = run_2d(&scene, Variant::of(&scene), steps(20_000));
-    assert_sound(&scene, &r, &solver, &[2.0, 1.0]);
+    let (r, state) = run_2d(&scene, Variant::of(&scene), steps(20_000));
+    assert_sound(&scene, &r, &state, &[2.0, 1.0]);
     assert_eq!(r.figures.steps, 20_000);
     let noise = r.figures.noise.expect("still water has a pressure noise");
     assert!(noise.particles > 500, "{} particles deeper than 3 dx", noise.particles);
@@ -65,7 +64,7 @@ fn still_water_20000_steps_keeps_its_pressure_and_stays_still() {
     assert!(r.figures.ke_end < 5e-5, "KE/(M g H) {:.2e} at the end, bound 5e-5", r.figures.ke_end);
     assert!(r.figures.ke_max < 1e-4, "KE/(M g H) peaked at {:.2e} after the ramp, bound 1e-4", r.figures.ke_max);
     let dx = scene.simulation.dx_m;
-    let (error, _) = hydrostatic_error(solver.particles(), 1000.0, 9.81, 0.9, 3.0 * dx);
+    let (error, _) = hydrostatic_error(&state, 1000.0, 9.81, 0.9, 3.0 * dx);
     println!("pressure L2 error {:.3} %", 100.0 * error);
     assert!(error < 0.02, "pressure L2 error {:.3} %, bound 2 %", 100.0 * error);
 }
@@ -83,8 +82,8 @@ fn extremes_of_alpha_and_sweeps_survive_a_short_still_water_run() {
         (Variant { sweeps: 8, ..base }, 0.01),
         (Variant { alpha: 0.1, ..base }, f64::INFINITY),
     ] {
-        let (r, solver) = run_2d(&scene, variant, steps(4_000));
-        assert_sound(&scene, &r, &solver, &[2.0, 1.0]);
+        let (r, state) = run_2d(&scene, variant, steps(4_000));
+        assert_sound(&scene, &r, &state, &[2.0, 1.0]);
         let noise = r.figures.noise.expect("still water").relative;
         assert!(noise < noise_bound, "α = {}, K = {}: noise {:.3} %", variant.alpha, variant.sweeps, 100.0 * noise);
     }
@@ -100,7 +99,7 @@ fn dam_break_dt_bisection_finds_a_finite_stable_limit() {
     let mut opts = StressOptions::new(&scene);
     opts.dt_search = Some((3e-4, 4e-3));
     opts.bisections = 4;
-    let report = stress::stress(&scene, &opts, |r| println!("{r}"), |_| {}).expect("runs");
+    let report = stress::stress(&scene, &opts, |r| println!("{r}"), |_| {}).expect("runs").expect("rank 0");
     let search = &report.searches[0];
     println!("{search}");
     let stable = search.largest_stable.expect("the bracket's bottom is stable");
@@ -121,11 +120,11 @@ fn dam_break_far_above_the_limit_stops_with_a_diagnosis() {
     // is behind the floor's wall layer (check `wall`).
     let scene = dam_break();
     for dt in [4e-3, 2e-2] {
-        let (r, solver) = run_2d(&scene, Variant { dt: Some(dt), ..Variant::of(&scene) }, steps(1_000));
+        let (r, state) = run_2d(&scene, Variant { dt: Some(dt), ..Variant::of(&scene) }, steps(1_000));
         let d = r.failure.clone().unwrap_or_else(|| panic!("Δt = {dt} s must be unstable: {r}"));
         assert!(d.step >= 1 && d.step < 1_000 && d.time > 0.0, "{d}");
         assert_eq!(r.figures.steps, d.step - 1, "figures stop at the last step that passed: {r}");
-        let ps = solver.particles();
+        let ps = &state;
         let text = d.to_string();
         assert!(text.contains(&format!("check `{}` failed at step {}", d.check.name(), d.step)), "{text}");
         assert!(text.contains(&format!("particle id {}", d.id)), "{text}");
@@ -136,7 +135,7 @@ fn dam_break_far_above_the_limit_stops_with_a_diagnosis() {
         }
         // the replay reaches the same state: the dump's last particle row is the diagnosis
         let path = std::env::temp_dir().join(format!("eisph-stress-dump-{}-{dt}.csv", std::process::id()));
-        stress::dump_failure(&scene, &r.variant, &d, 3, None, &path).expect("dump");
+        stress::dump_failure(&scene, &r.variant, &d, 3, &path).expect("dump");
         let csv = std::fs::read_to_string(&path).expect("dump written");
         let _ = std::fs::remove_file(&path);
         let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();

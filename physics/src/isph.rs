@@ -23,10 +23,14 @@
 //! Negative pressures are clamped after the solve. Dot products are exact
 //! ([`exact_dot`]), so the iteration, and the result, are the same on any decomposition.
 
+use crate::error::ExchangeError;
+use crate::exchange::{Exchange, Field};
 use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
-use crate::solver::{Exchange, Field, Solver, SolverError, WallPressure};
+use crate::stages::{Constants, WallPressure};
+use crate::subdomain::Subdomain;
 use crate::vector::Vector;
+use rayon::ThreadPool;
 use rayon::prelude::*;
 
 /// Per-step scratch of the solve, sized to the stored particles and reused.
@@ -60,7 +64,7 @@ pub struct SolveReport {
 /// Σ_k x_k y_k over the owned entries of all subdomains, exact up to 2^−62 of the largest
 /// term: each term is scaled to a common fixed point and summed as an integer, which no
 /// summation order changes.
-pub fn exact_dot<const D: usize>(ex: &mut dyn Exchange<D>, x: &[f64], y: &[f64]) -> Result<f64, String> {
+pub fn exact_dot<const D: usize>(ex: &mut dyn Exchange<D>, x: &[f64], y: &[f64]) -> Result<f64, ExchangeError> {
     let mut largest = [x.iter().zip(y).map(|(a, b)| (a * b).abs()).fold(0.0, f64::max)];
     ex.max(&mut largest)?;
     let m = largest[0];
@@ -92,45 +96,53 @@ fn ldexp(mut v: f64, mut k: i32) -> f64 {
     v * 2f64.powi(k)
 }
 
-impl<const D: usize> Solver<D> {
+/// One solve's view of a subdomain: its particles and lists, the stage constants, the
+/// Krylov scratch, the source term B of the step and the worker pool.
+pub(crate) struct Isph<'a, const D: usize> {
+    pub sub: &'a mut Subdomain<D>,
+    pub consts: &'a Constants,
+    pub krylov: &'a mut Krylov,
+    pub source: &'a [f64],
+    pub pool: Option<&'a ThreadPool>,
+}
+
+impl<const D: usize> Isph<'_, D> {
     /// Solves for the pressure of this step; on entry `p` holds the first Jacobi sweep
-    /// (the initial guess) and `source` holds B.
-    pub(crate) fn isph_solve(
+    /// (the initial guess).
+    pub fn solve(
         &mut self,
         ex: &mut dyn Exchange<D>,
         g: Vector<D>,
         tolerance: f64,
         max_iterations: usize,
-    ) -> Result<SolveReport, SolverError> {
-        let err = |step: u64| move |message: String| SolverError::Exchange { step, message };
-        let step = self.steps;
-        self.isph_setup(ex, g).map_err(err(step))?;
+    ) -> Result<SolveReport, ExchangeError> {
+        self.isph_setup(ex, g)?;
         let n = self.sub.n_owned();
-        let k = &mut self.krylov;
+        let k = &mut *self.krylov;
         // x0 = the Jacobi sweep, zero outside the active rows
         let ps = &self.sub.particles;
         for i in 0..ps.len() {
             k.x[i] = if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy { ps.p[i] } else { 0.0 };
         }
-        self.apply(ex, Slot::X, Slot::V).map_err(err(step))?;
-        let k = &mut self.krylov;
+        self.apply(ex, Slot::X, Slot::V)?;
+        let k = &mut *self.krylov;
         for i in 0..n {
             k.r[i] = k.rhs[i] - k.v[i];
             k.r_hat[i] = k.r[i];
             k.p[i] = 0.0;
             k.v[i] = 0.0;
         }
-        let norm_b = exact_dot(ex, &k.rhs[..n], &k.rhs[..n]).map_err(err(step))?.sqrt();
+        let norm_b = exact_dot(ex, &k.rhs[..n], &k.rhs[..n])?.sqrt();
         let mut report = SolveReport { iterations: 0, residual: 0.0 };
         if norm_b == 0.0 {
             return self.isph_finish(ex, g, report);
         }
         let (mut rho_old, mut alpha, mut omega) = (1.0, 1.0, 1.0);
-        let mut residual = exact_dot(ex, &k.r[..n], &k.r[..n]).map_err(err(step))?.sqrt() / norm_b;
+        let mut residual = exact_dot(ex, &k.r[..n], &k.r[..n])?.sqrt() / norm_b;
         while residual > tolerance && report.iterations < max_iterations {
             report.iterations += 1;
-            let k = &mut self.krylov;
-            let rho = exact_dot(ex, &k.r_hat[..n], &k.r[..n]).map_err(err(step))?;
+            let k = &mut *self.krylov;
+            let rho = exact_dot(ex, &k.r_hat[..n], &k.r[..n])?;
             if rho == 0.0 || !rho.is_finite() {
                 break;
             }
@@ -139,9 +151,9 @@ impl<const D: usize> Solver<D> {
                 k.p[i] = k.r[i] + beta * (k.p[i] - omega * k.v[i]);
                 k.p_hat[i] = k.p[i] / k.diag[i];
             }
-            self.apply(ex, Slot::PHat, Slot::V).map_err(err(step))?;
-            let k = &mut self.krylov;
-            let rv = exact_dot(ex, &k.r_hat[..n], &k.v[..n]).map_err(err(step))?;
+            self.apply(ex, Slot::PHat, Slot::V)?;
+            let k = &mut *self.krylov;
+            let rv = exact_dot(ex, &k.r_hat[..n], &k.v[..n])?;
             if rv == 0.0 || !rv.is_finite() {
                 break;
             }
@@ -150,7 +162,7 @@ impl<const D: usize> Solver<D> {
                 k.s[i] = k.r[i] - alpha * k.v[i];
                 k.s_hat[i] = k.s[i] / k.diag[i];
             }
-            let norm_s = exact_dot(ex, &k.s[..n], &k.s[..n]).map_err(err(step))?.sqrt() / norm_b;
+            let norm_s = exact_dot(ex, &k.s[..n], &k.s[..n])?.sqrt() / norm_b;
             if norm_s <= tolerance {
                 for i in 0..n {
                     k.x[i] += alpha * k.p_hat[i];
@@ -158,16 +170,16 @@ impl<const D: usize> Solver<D> {
                 residual = norm_s;
                 break;
             }
-            self.apply(ex, Slot::SHat, Slot::T).map_err(err(step))?;
-            let k = &mut self.krylov;
-            let ts = exact_dot(ex, &k.t[..n], &k.s[..n]).map_err(err(step))?;
-            let tt = exact_dot(ex, &k.t[..n], &k.t[..n]).map_err(err(step))?;
+            self.apply(ex, Slot::SHat, Slot::T)?;
+            let k = &mut *self.krylov;
+            let ts = exact_dot(ex, &k.t[..n], &k.s[..n])?;
+            let tt = exact_dot(ex, &k.t[..n], &k.t[..n])?;
             omega = if tt > 0.0 { ts / tt } else { 0.0 };
             for i in 0..n {
                 k.x[i] += alpha * k.p_hat[i] + omega * k.s_hat[i];
                 k.r[i] = k.s[i] - omega * k.t[i];
             }
-            residual = exact_dot(ex, &k.r[..n], &k.r[..n]).map_err(err(step))?.sqrt() / norm_b;
+            residual = exact_dot(ex, &k.r[..n], &k.r[..n])?.sqrt() / norm_b;
             if omega == 0.0 {
                 break;
             }
@@ -178,11 +190,11 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Active rows, diagonal, right-hand side and the cached a_ij of this step.
-    fn isph_setup(&mut self, ex: &mut dyn Exchange<D>, g: Vector<D>) -> Result<(), String> {
-        let c = self.consts;
+    fn isph_setup(&mut self, ex: &mut dyn Exchange<D>, g: Vector<D>) -> Result<(), ExchangeError> {
+        let c = *self.consts;
         let nt = self.sub.particles.len();
         let n = self.sub.n_owned();
-        let k = &mut self.krylov;
+        let k = &mut *self.krylov;
         for v in [
             &mut k.active,
             &mut k.offset,
@@ -219,7 +231,7 @@ impl<const D: usize> Solver<D> {
         }
         // owned dummies follow their wall particle (owned or in the halo: exchanged below)
         let (owned_active, halo_active) = k.active.split_at_mut(n);
-        ex.exchange_f64(Field::Pressure, &owned_active[self.sub.n_interior()..], halo_active)?;
+        ex.exchange_f64(Field::IsphRows, &owned_active[self.sub.n_interior()..], halo_active)?;
         for i in 0..n {
             if ps.kind[i] == Kind::Dummy {
                 let w = parent[i] as usize;
@@ -228,9 +240,9 @@ impl<const D: usize> Solver<D> {
             }
         }
         let (owned_active, halo_active) = k.active.split_at_mut(n);
-        ex.exchange_f64(Field::Pressure, &owned_active[self.sub.n_interior()..], halo_active)?;
+        ex.exchange_f64(Field::IsphRows, &owned_active[self.sub.n_interior()..], halo_active)?;
         let (owned_offset, halo_offset) = k.offset.split_at_mut(n);
-        ex.exchange_f64(Field::Pressure, &owned_offset[self.sub.n_interior()..], halo_offset)?;
+        ex.exchange_f64(Field::IsphRows, &owned_offset[self.sub.n_interior()..], halo_offset)?;
         // a_ij per pair, diagonal and right-hand side
         let blocks = self.sub.blocks();
         k.a.resize_with(blocks.len(), Vec::new);
@@ -263,11 +275,11 @@ impl<const D: usize> Solver<D> {
                 }
             }
         };
-        match &self.pool {
+        match self.pool {
             Some(pool) => pool.install(|| k.a.par_iter_mut().zip(blocks).for_each(fill)),
             None => k.a.par_iter_mut().zip(blocks).for_each(fill),
         }
-        let source = &self.scratch.source;
+        let source = self.source;
         for (b, cache) in blocks.iter().zip(&k.a) {
             let mut at = 0;
             for (li, i) in b.range().enumerate() {
@@ -312,12 +324,12 @@ impl<const D: usize> Solver<D> {
 
     /// `out` = A `input` over the owned rows (after filling the dummies and the halo of
     /// `input`).
-    fn apply(&mut self, ex: &mut dyn Exchange<D>, input: Slot, out: Slot) -> Result<(), String> {
+    fn apply(&mut self, ex: &mut dyn Exchange<D>, input: Slot, out: Slot) -> Result<(), ExchangeError> {
         let n = self.sub.n_owned();
         let n_interior = self.sub.n_interior();
         let parent = self.sub.parent_index();
         let ps = &self.sub.particles;
-        let k = &mut self.krylov;
+        let k = &mut *self.krylov;
         let mut x = std::mem::take(k.vector(input));
         for i in 0..n {
             if ps.kind[i] == Kind::Dummy {
@@ -325,7 +337,7 @@ impl<const D: usize> Solver<D> {
             }
         }
         let (owned, halo) = x.split_at_mut(n);
-        let result = ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo);
+        let result = ex.exchange_f64(Field::Krylov, &owned[n_interior..], halo);
         let mut y = std::mem::take(k.vector(out));
         // one output slice per block (blocks cover the owned particles in order)
         let mut rows = Vec::with_capacity(self.sub.blocks().len());
@@ -355,7 +367,7 @@ impl<const D: usize> Solver<D> {
             }
         };
         let blocks = self.sub.blocks();
-        match &self.pool {
+        match self.pool {
             _ if blocks.len() < 2 || !self.sub.parallel() => blocks.iter().zip(&k.a).zip(rows).for_each(row),
             Some(pool) => pool.install(|| blocks.par_iter().zip(&k.a).zip(rows).for_each(row)),
             None => blocks.par_iter().zip(&k.a).zip(rows).for_each(row),
@@ -372,12 +384,12 @@ impl<const D: usize> Solver<D> {
         ex: &mut dyn Exchange<D>,
         _g: Vector<D>,
         report: SolveReport,
-    ) -> Result<SolveReport, SolverError> {
+    ) -> Result<SolveReport, ExchangeError> {
         let n = self.sub.n_owned();
         let n_interior = self.sub.n_interior();
-        let c = self.consts;
+        let c = *self.consts;
         let (_, parent, ps) = self.sub.stage_view_mut();
-        let k = &self.krylov;
+        let k = &*self.krylov;
         let clamp = |p: f64| if c.allow_negative_pressure { p } else { p.max(0.0) };
         for i in 0..n {
             if ps.kind[i] != Kind::Dummy {
@@ -391,8 +403,7 @@ impl<const D: usize> Solver<D> {
             }
         }
         let (owned, halo) = ps.p.split_at_mut(n);
-        ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo)
-            .map_err(|message| SolverError::Exchange { step: self.steps, message })?;
+        ex.exchange_f64(Field::Pressure, &owned[n_interior..], halo)?;
         Ok(report)
     }
 }

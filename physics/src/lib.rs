@@ -8,20 +8,27 @@
 // Index loops over the D components of several vectors read more plainly than zips.
 #![allow(clippy::needless_range_loop)]
 
+pub mod error;
+pub mod exchange;
 pub mod geometry;
 pub mod isph;
 pub mod kernel;
 pub mod lattice;
 pub mod neighbours;
-pub mod par;
+pub mod params;
 pub mod particles;
 pub mod probes;
 pub mod solver;
 pub mod stages;
 pub mod subdomain;
 pub mod vector;
+pub mod wcsph;
 
+pub use error::{ExchangeError, SolverError};
+pub use exchange::{Exchange, Field, Local};
 pub use kernel::{Kernel, KernelKind};
+pub use params::{Params, PressureModel, TimeStepPolicy};
 pub use particles::{Kind, Particle, Particles};
-pub use solver::{Params, Solver, SolverError, StepStats, TimeStepPolicy, WallPressure};
+pub use solver::{Solver, StepStats};
+pub use stages::WallPressure;
 pub use vector::Vector;

@@ -185,6 +185,12 @@ impl CellTable {
     }
 }
 
+impl eisph_runtime::stage::Block for BlockNeighbours {
+    fn range(&self) -> Range<usize> {
+        self.range.clone()
+    }
+}
+
 /// Neighbour lists (CSR) of one block of consecutive stored particles.
 #[derive(Clone, Debug, Default)]
 pub struct BlockNeighbours {

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 /// What a particle is. Wall particles form the surface layer of a wall and are solved in
 /// the pressure equation; dummy particles fill the kernel support behind them and take the
 /// pressure of their wall particle plus the hydrostatic difference (DESIGN §3, step 4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Kind {
     Fluid = 0,

@@ -56,8 +56,21 @@
 use crate::kernel::Kernel;
 use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
-use crate::solver::WallPressure;
 use crate::vector::Vector;
+
+/// How the pressure of wall particles is found by EISPH and ISPH (WCSPH has its own
+/// dynamic boundary particles).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WallPressure {
+    /// From the fluid neighbours with the hydrostatic term [Adami et al. 2012, eq. 27]:
+    /// the wall pushes back with the pressure the fluid has there.
+    #[default]
+    Extrapolated,
+    /// Solved in the pressure equation like fluid particles [A12]; under impact the walls
+    /// lag the fluid and let particles through (kept for comparison with the seed method).
+    Solved,
+}
 
 /// Constants every stage reads.
 #[derive(Clone, Copy, Debug)]

@@ -9,6 +9,7 @@
 
 use crate::neighbours::{BlockNeighbours, CellGrid, CellTable};
 use crate::particles::{Kind, Particles};
+use eisph_runtime::stage::Blocks;
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -386,10 +387,9 @@ mod tests {
 impl<const D: usize> Subdomain<D> {
     /// The blocks of a stage, the dummy → wall links and the particles, borrowed apart so
     /// a stage can read the lists and write a field.
-    pub fn stage_view_mut(&mut self) -> (crate::solver::StageBlocks<'_>, &[u32], &mut Particles<D>) {
+    pub fn stage_view_mut(&mut self) -> (Blocks<'_, BlockNeighbours>, &[u32], &mut Particles<D>) {
         let (interior, border) = self.blocks.split_at(self.n_interior_blocks);
-        let blocks =
-            crate::solver::StageBlocks { interior, border, n_interior: self.n_interior, n_owned: self.n_owned };
+        let blocks = Blocks { interior, border, n_interior: self.n_interior, n_owned: self.n_owned };
         (blocks, &self.parent_index, &mut self.particles)
     }
 }

@@ -16,9 +16,9 @@
 mod common;
 
 use common::*;
+use eisph_physics::Local;
 use eisph_physics::geometry::{Aabb, Builder, wall_layers};
 use eisph_physics::lattice::LatticeConstants;
-use eisph_physics::solver::Local;
 use eisph_physics::stages::{self, Constants};
 use eisph_physics::*;
 use std::collections::HashMap;

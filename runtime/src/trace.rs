@@ -91,6 +91,25 @@ impl Trace {
 
 /// Writes events of all ranks as a Chrome trace (`{"traceEvents": [...]}`): one process
 /// per rank, one track per worker thread and one for communication.
+/// The stage scheduler's task and exchange times, as trace events.
+impl crate::stage::Recorder for Trace {
+    fn task(
+        &self,
+        stage: &'static str,
+        group: crate::stage::Group,
+        block: usize,
+        particles: usize,
+        start: Instant,
+        end: Instant,
+    ) {
+        Trace::task(self, stage, group.name(), block, particles, start, end);
+    }
+
+    fn exchange(&self, what: &'static str, start: Instant, end: Instant) {
+        Trace::exchange(self, what, start, end);
+    }
+}
+
 pub fn write_chrome_trace(path: &Path, events: &[Event]) -> std::io::Result<()> {
     let mut out = Vec::with_capacity(events.len() + 16);
     let mut named = std::collections::BTreeSet::new();

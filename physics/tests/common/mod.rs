@@ -29,7 +29,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         alpha: 0.0,
         beta: 0.97,
         sweeps: 1,
-        pressure: eisph_physics::solver::PressureModel::Eisph,
+        pressure: eisph_physics::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
         wall_damping: 0.1,
         allow_negative_pressure: false,

@@ -1,5 +1,8 @@
-//! Ranks: the slice-grid decomposition of a scene's particles, and the [`Exchange`] that
-//! migrates particles and fills halos through a [`Comm`] (in-process ranks or MPI).
+//! The rank layer: the slice-grid decomposition of a scene's particles over the ranks, and
+//! the [`Exchange`] that migrates particles, rebuilds halos and exchanges fields through a
+//! [`Comm`] (in-process ranks or MPI). It joins the runtime (bytes between ranks), the
+//! physics (particles, subdomains, the fields stages exchange) and the decomposition (who
+//! owns which cells), and knows no SPH formula.
 //!
 //! Per step (DESIGN §4): after the correction, owned particles that left the owned cells
 //! migrate to the neighbour that owns their new cell; then each rank sorts its owned
@@ -12,19 +15,27 @@
 use eisph_decomposition::{DecompositionError, HaloPlan, SliceGrid};
 use eisph_physics::neighbours::CellGrid;
 use eisph_physics::particles::{Codec, PackError, Particles, pack_values, unpack_values};
-use eisph_physics::solver::{Exchange, Field};
 use eisph_physics::subdomain::Subdomain;
-use eisph_physics::{Kind, Vector};
-use eisph_runtime::{Comm, Tag};
+use eisph_physics::{Exchange, ExchangeError, Field, Kind, Vector};
+use eisph_runtime::{Comm, CommError, Tag};
 
+/// Tags of the messages that are not halo fields (those have theirs in
+/// [`eisph_physics::exchange::FIELDS`]).
 const MIGRATE: Tag = 1;
 const HALO: Tag = 2;
 
-fn tag(field: Field) -> Tag {
-    match field {
-        Field::DensityAndVelocity => 3,
-        Field::Pressure => 4,
+/// The exchange error of a communication failure.
+fn comm_error(e: CommError) -> ExchangeError {
+    match e {
+        CommError::Disconnected { peer, .. } => ExchangeError::Disconnected { peer },
+        e @ CommError::Protocol { .. } => ExchangeError::Protocol(e.to_string()),
+        e @ CommError::Other { .. } => ExchangeError::Comm(e.to_string()),
     }
+}
+
+/// The exchange error of a message that does not decode.
+fn bad(field: &'static str) -> impl Fn(PackError) -> ExchangeError {
+    move |e| ExchangeError::BadMessage { field, detail: e.to_string() }
 }
 
 /// How the ranks split the plan: `columns` in x, `pieces` per column in y (3-D).
@@ -177,7 +188,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
         self.plan.links.iter().map(|l| (l.rank, tag)).collect()
     }
 
-    fn migrate(&mut self, sub: &mut Subdomain<D>) -> Result<(), String> {
+    fn migrate(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         let (global, slices, plan) = (&self.global, &self.slices, &self.plan);
         let rank = self.comm.rank();
         let n = sub.n_owned();
@@ -198,9 +209,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
             })
             .collect();
         if let Some((id, owner)) = lost {
-            return Err(format!(
-                "particle {id} moved to subdomain {owner}, which is not a neighbour of {rank}: it crossed more than one cell in a step"
-            ));
+            return Err(ExchangeError::Lost { id, owner, rank });
         }
         let leavers = sub.take_leavers(plan.links.len(), |i| dest[i]);
         let outgoing = plan
@@ -213,16 +222,16 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
                 (l.rank, MIGRATE, bytes)
             })
             .collect();
-        let got = self.comm.exchange(outgoing, &self.expected(MIGRATE)).map_err(|e| e.to_string())?;
+        let got = self.comm.exchange(outgoing, &self.expected(MIGRATE)).map_err(comm_error)?;
         let mut arrivals = Particles::default();
         for bytes in &got {
-            arrivals.unpack_append(bytes).map_err(|e| e.to_string())?;
+            arrivals.unpack_append(bytes).map_err(bad("migration"))?;
         }
         sub.append_owned(&arrivals);
         Ok(())
     }
 
-    fn rebuild_halo(&mut self, sub: &mut Subdomain<D>) -> Result<(), String> {
+    fn rebuild_halo(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         let hb = self.plan.halo_box;
         let grid = sub.grid().clone();
         let n_interior = sub.n_interior();
@@ -251,11 +260,11 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
                 (l.rank, HALO, bytes)
             })
             .collect();
-        let got = self.comm.exchange(outgoing, &self.expected(HALO)).map_err(|e| e.to_string())?;
+        let got = self.comm.exchange(outgoing, &self.expected(HALO)).map_err(comm_error)?;
         let mut parts = Vec::with_capacity(got.len());
         for bytes in &got {
             let mut p = Particles::default();
-            p.unpack_append(bytes).map_err(|e| e.to_string())?;
+            p.unpack_append(bytes).map_err(bad("halo particles"))?;
             parts.push(p);
         }
         sub.attach_halo(&parts);
@@ -270,8 +279,8 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
         field: Field,
         pack: impl Fn(&[u32], &mut Vec<u8>),
         mut unpack: impl FnMut(&[u8], &[u32]) -> Result<(), PackError>,
-    ) -> Result<(), String> {
-        let t = tag(field);
+    ) -> Result<(), ExchangeError> {
+        let t = field.tag();
         let outgoing = self
             .plan
             .links
@@ -283,9 +292,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
                 (l.rank, t, bytes)
             })
             .collect();
-        let got = self.comm.exchange(outgoing, &self.expected(t)).map_err(|e| e.to_string())?;
+        let got = self.comm.exchange(outgoing, &self.expected(t)).map_err(comm_error)?;
         for (bytes, map) in got.iter().zip(&self.recv) {
-            unpack(bytes, map).map_err(|e| format!("{} halo: {e}", field.name()))?;
+            unpack(bytes, map).map_err(bad(field.name()))?;
         }
         Ok(())
     }
@@ -296,7 +305,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         !self.plan.links.is_empty()
     }
 
-    fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), String> {
+    fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         if !self.has_halo() {
             sub.sort_owned();
             return Ok(());
@@ -306,7 +315,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         self.rebuild_halo(sub)
     }
 
-    fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), String> {
+    fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), ExchangeError> {
         self.exchange_with(
             field,
             |list, out| pack_values(border, list, out),
@@ -320,7 +329,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         vel_border: &[Vector<D>],
         rho_halo: &mut [f64],
         vel_halo: &mut [Vector<D>],
-    ) -> Result<(), String> {
+    ) -> Result<(), ExchangeError> {
         self.exchange_with(
             Field::DensityAndVelocity,
             |list, out| {
@@ -335,15 +344,15 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         )
     }
 
-    fn max(&mut self, values: &mut [f64]) -> Result<(), String> {
-        self.comm.max(values).map_err(|e| e.to_string())
+    fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
+        self.comm.max(values).map_err(comm_error)
     }
 
-    fn sum(&mut self, values: &mut [f64]) -> Result<(), String> {
-        self.comm.sum(values).map_err(|e| e.to_string())
+    fn sum(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
+        self.comm.sum(values).map_err(comm_error)
     }
 
-    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), String> {
+    fn sum_i128(&mut self, values: &mut [i128]) -> Result<(), ExchangeError> {
         if self.comm.size() == 1 {
             return Ok(());
         }
@@ -351,7 +360,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         let decode = |b: &[u8]| -> Vec<i128> {
             b.chunks_exact(16).map(|c| i128::from_le_bytes(c.try_into().unwrap_or([0; 16]))).collect()
         };
-        let total = match self.comm.gather(mine).map_err(|e| e.to_string())? {
+        let total = match self.comm.gather(mine).map_err(comm_error)? {
             Some(parts) => {
                 let mut acc = vec![0i128; values.len()];
                 for part in &parts {
@@ -363,9 +372,9 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
             }
             None => Vec::new(),
         };
-        let back = decode(&self.comm.broadcast(total).map_err(|e| e.to_string())?);
+        let back = decode(&self.comm.broadcast(total).map_err(comm_error)?);
         if back.len() != values.len() {
-            return Err("integer reduction of mismatched lengths".into());
+            return Err(ExchangeError::Protocol("integer reduction of mismatched lengths".into()));
         }
         values.copy_from_slice(&back);
         Ok(())

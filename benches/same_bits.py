@@ -1,0 +1,34 @@
+#!/usr/bin/env python3
+"""Compares the last snapshots of two runs bit for bit, particle by particle (by id).
+
+    same_bits.py REF_OUT NEW_OUT [LABEL]     exit 1 when any field differs
+"""
+import os
+import sys
+
+import h5py
+import numpy as np
+
+
+def last(out):
+    folder = os.path.join(out, "snapshots")
+    name = sorted(f for f in os.listdir(folder) if f.endswith(".h5"))[-1]
+    f = h5py.File(os.path.join(folder, name), "r")
+    order = np.argsort(f["id"][:])
+    return int(f.attrs["step"]), {k: f[k][:][order] for k in ("id", "kind", "pos", "vel", "p", "rho")}
+
+
+ref_step, ref = last(sys.argv[1])
+new_step, new = last(sys.argv[2])
+label = sys.argv[3] if len(sys.argv) > 3 else sys.argv[2]
+bad = [] if ref_step == new_step else [f"step {ref_step} vs {new_step}"]
+for k in ref:
+    a, b = ref[k], new[k]
+    if a.shape != b.shape:
+        bad.append(f"{k}: shape {a.shape} vs {b.shape}")
+    elif a.dtype.kind == "f" and not np.array_equal(a.view(np.uint64), b.view(np.uint64)):
+        bad.append(f"{k}: {int((a.view(np.uint64) != b.view(np.uint64)).sum())} values differ")
+    elif a.dtype.kind != "f" and not np.array_equal(a, b):
+        bad.append(f"{k}: differs")
+print(f"{label}: step {new_step}, {len(new['id'])} particles: " + ("bitwise identical" if not bad else "DIFFERENT: " + "; ".join(bad)))
+sys.exit(1 if bad else 0)

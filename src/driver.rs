@@ -1,0 +1,393 @@
+//! The run driver: one step loop per rank, for every command.
+//!
+//! A [`Run`] is built once from a scene, a [`Comm`] and a [`RunConfig`]: it sets the scene
+//! up ([`setup::build`]), cuts the slice grid over the ranks, keeps this rank's subdomain
+//! and its worker pool, and steps it with [`Run::advance_until`]. Everything a command does
+//! besides stepping is an [`Observer`] of that loop — snapshots, gauges, the progress bar
+//! and the containment check of `eisph run`, the checks and meters of `eisph stress`, the
+//! error samplers of `eisph study` — so each works on any number of ranks, in-process or
+//! under MPI ([`on_ranks`]).
+//!
+//! Observers are called after every step in the order given, on every rank, so collective
+//! operations (gathers for output, reductions for checks) line up; what only rank 0 does
+//! (writing files, printing) it decides by `run.rank()`.
+
+use crate::containment::Walls;
+use crate::gauges::GaugeError;
+use crate::output::OutputError;
+use crate::scene::Scene;
+use crate::setup::{self, Domain, SetupError};
+use eisph_decomposition::DecompositionError;
+use eisph_physics::neighbours::CellGrid;
+use eisph_physics::{Particles, Solver, SolverError, StepStats, Vector};
+use eisph_ranks::{Decomposed, Split, decompose, layout, owned_part};
+use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
+use eisph_runtime::{Comm, CommError, CommStats, Trace};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Gauge(#[from] GaugeError),
+    #[error(transparent)]
+    Comm(#[from] CommError),
+    #[error("decomposition: {0}")]
+    Decomposition(#[from] DecompositionError),
+    #[error("{0}")]
+    Options(String),
+    #[error("internal error: {0}")]
+    Invariant(String),
+    #[error(
+        "step {step} (t = {time:.6} s): {offender} — it went through the wall, and the scene's [checks] walls = \"error\" stops the run"
+    )]
+    ThroughWall { step: u64, time: f64, offender: crate::containment::Offender },
+}
+
+/// Whether an error of one rank only follows from another rank's (it saw that rank go),
+/// so that the cause, not the knock-on, is reported.
+pub trait KnockOn {
+    fn is_knock_on(&self) -> bool;
+}
+
+impl KnockOn for RunError {
+    fn is_knock_on(&self) -> bool {
+        match self {
+            RunError::Comm(CommError::Disconnected { .. }) => true,
+            RunError::Solver(e) => e.is_knock_on(),
+            _ => false,
+        }
+    }
+}
+
+/// How a run is spread over ranks and threads (the scene says what is simulated).
+#[derive(Clone, Debug, Default)]
+pub struct RunConfig {
+    /// Columns × pieces per column (default: the scene's `[parallel]`, else
+    /// [`Split::for_ranks`]).
+    pub split: Option<Split>,
+    /// Worker threads per rank (default: the cores of the cpuset shared by the ranks).
+    pub threads: Option<usize>,
+    /// Pin worker threads to cores (hwloc; a no-op without the feature).
+    pub pin: bool,
+    /// Record every task and message wait for a Chrome trace.
+    pub trace: bool,
+    /// Fail unless the run has exactly this many ranks (guards against an MPI mismatch).
+    pub expect_ranks: Option<usize>,
+}
+
+/// Particle counts by kind.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq, Eq)]
+pub struct Counts {
+    pub fluid: usize,
+    pub wall: usize,
+    pub dummy: usize,
+    pub total: usize,
+}
+
+impl Counts {
+    pub fn of(by_kind: [usize; 3]) -> Self {
+        let [fluid, wall, dummy] = by_kind;
+        Self { fluid, wall, dummy, total: fluid + wall + dummy }
+    }
+}
+
+/// When [`Run::advance_until`] stops: at a simulated time, or after a number of steps,
+/// whichever comes first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stop {
+    pub end_time: f64,
+    pub max_steps: Option<u64>,
+}
+
+impl Stop {
+    /// Reached once less than a millionth of the next step is left to `end_time`.
+    fn reached<const D: usize>(&self, solver: &Solver<D>) -> bool {
+        solver.time() >= self.end_time - 1e-6 * solver.next_dt() || self.max_steps.is_some_and(|m| solver.steps() >= m)
+    }
+}
+
+/// What an observer wants after a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    /// End the loop after this step (every rank's observers must agree).
+    Stop,
+}
+
+/// A hook on the step loop. Every rank calls the same hooks at the same steps.
+pub trait Observer<C: Comm + ?Sized, const D: usize> {
+    /// Before the first step, on the prepared initial state.
+    fn start(&mut self, _run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        Ok(())
+    }
+    /// After each step, with its figures (summed and maximised over ranks).
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError>;
+    /// After the last step, when the loop ended without an error.
+    fn finish(&mut self, _run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        Ok(())
+    }
+}
+
+/// One rank's run: its subdomain's solver, its link to the other ranks, the scene's
+/// geometry, and the figures every command reports.
+pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
+    pub solver: Solver<D>,
+    ex: Decomposed<'c, C, D>,
+    /// The box every particle started in.
+    pub domain: Domain<D>,
+    /// The walls, for containment checks.
+    pub walls: Walls<D>,
+    /// Particles of all ranks at the start, by kind.
+    pub counts: Counts,
+    pub split: Split,
+    /// Worker threads of this rank.
+    pub threads: usize,
+    pub trace: Option<Arc<Trace>>,
+    /// Messages and bytes this rank sent since it was built.
+    pub traffic: CommStats,
+    /// Wall time spent in steps (observers excluded) [s].
+    pub step_seconds: f64,
+}
+
+impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
+    /// Sets up `scene` on this rank of `comm`: every rank builds the whole initial state,
+    /// cuts the same slice grid, keeps its part and prepares its lists and halo.
+    pub fn new(comm: &'c mut C, scene: &Scene, cfg: &RunConfig) -> Result<Self, RunError> {
+        let (rank, size) = (comm.rank(), comm.size());
+        if let Some(want) = cfg.expect_ranks
+            && want != size
+        {
+            return Err(RunError::Options(format!(
+                "{} backend has {size} rank(s) where {want} were expected (a binary built against one MPI but launched by another runs as separate size-1 processes)",
+                comm.backend()
+            )));
+        }
+        let split = cfg.split.unwrap_or_else(|| Split::for_ranks(size, D));
+        if split.ranks() != size {
+            return Err(RunError::Options(format!(
+                "a split of {} columns × {} pieces needs {} ranks, not {size}",
+                split.columns,
+                split.pieces,
+                split.ranks()
+            )));
+        }
+        let built = setup::build::<D>(scene)?;
+        let counts = Counts::of(built.particles.count_by_kind());
+        let support = built.params.kernel(D).support();
+        let domain = built.domain;
+        let global = CellGrid::covering(Vector::ZERO, support, domain.lo, domain.hi);
+        let slices = decompose(&built.particles, &global, split)?;
+        let mine = owned_part(&built.particles, &global, &slices, rank);
+        let walls = Walls::new(scene, &built.params, domain);
+        let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
+        let (grid, border) = layout(&global, &slices.plan(rank));
+        solver.sub.set_layout(grid, border);
+        let in_process = comm.backend() == "in-process";
+        let threads = cfg.threads.unwrap_or_else(|| (available_cores() / if in_process { size } else { 1 }).max(1));
+        let pinning = if cfg.pin {
+            Pinning::Cores { offset: if in_process { rank * threads } else { 0 } }
+        } else {
+            Pinning::None
+        };
+        let pool =
+            Arc::new(worker_pool(rank, threads, pinning).map_err(|e| RunError::Options(format!("worker pool: {e}")))?);
+        solver.set_pool(pool);
+        // Ranks of one process share the trace epoch: set it after a barrier.
+        comm.barrier()?;
+        let trace = cfg.trace.then(|| Arc::new(Trace::new(rank, Instant::now())));
+        if let Some(t) = &trace {
+            solver.set_recorder(t.clone());
+        }
+        let mut ex = Decomposed::new(comm, slices, global);
+        solver.prepare(&mut ex)?;
+        ex.comm().take_stats();
+        Ok(Self {
+            solver,
+            ex,
+            domain,
+            walls,
+            counts,
+            split,
+            threads,
+            trace,
+            traffic: CommStats::default(),
+            step_seconds: 0.0,
+        })
+    }
+
+    pub fn comm(&mut self) -> &mut C {
+        self.ex.comm()
+    }
+
+    /// The solver and the communicator together (for gathers of the solver's state).
+    pub fn parts(&mut self) -> (&Solver<D>, &mut C) {
+        (&self.solver, self.ex.comm())
+    }
+
+    pub fn rank(&mut self) -> usize {
+        self.ex.comm().rank()
+    }
+
+    pub fn ranks(&mut self) -> usize {
+        self.ex.comm().size()
+    }
+
+    /// Steps until `stop` or until an observer stops the loop, calling every observer after
+    /// every step. A solver failure is the same error on every rank ([`SolverError`]'s
+    /// non-finite particle, chosen by lowest id when several ranks have one).
+    pub fn advance_until(&mut self, stop: Stop, observers: &mut [&mut dyn Observer<C, D>]) -> Result<(), RunError> {
+        for o in observers.iter_mut() {
+            o.start(self)?;
+        }
+        while !stop.reached(&self.solver) {
+            let stats = self.step()?;
+            let mut stopped = false;
+            for o in observers.iter_mut() {
+                stopped |= o.after_step(self, &stats)? == Control::Stop;
+            }
+            let s = self.ex.comm().take_stats();
+            self.traffic.messages += s.messages;
+            self.traffic.bytes += s.bytes;
+            if stopped {
+                break;
+            }
+        }
+        for o in observers.iter_mut() {
+            o.finish(self)?;
+        }
+        Ok(())
+    }
+
+    /// One step of the solver, with the checks every run makes: particles are conserved.
+    fn step(&mut self) -> Result<StepStats, RunError> {
+        if let Some(t) = &self.trace {
+            t.set_step(self.solver.steps() + 1);
+        }
+        let started = Instant::now();
+        let result = self.solver.step_with(&mut self.ex);
+        self.step_seconds += started.elapsed().as_secs_f64();
+        let stats = match result {
+            Ok(s) => s,
+            Err(e @ (SolverError::Unstable { .. } | SolverError::UnstableElsewhere { .. })) => {
+                return Err(self.agree_on(e));
+            }
+            Err(e) => return Err(e.into()),
+        };
+        if stats.particles != self.counts.total {
+            return Err(RunError::Invariant(format!(
+                "particle count changed from {} to {} at step {}: a migration lost or doubled particles",
+                self.counts.total,
+                stats.particles,
+                self.solver.steps()
+            )));
+        }
+        Ok(stats)
+    }
+
+    /// The non-finite particle of a failed step, the same on every rank: the one with the
+    /// lowest id among the ranks that have one.
+    fn agree_on(&mut self, e: SolverError) -> RunError {
+        #[derive(Serialize, Deserialize)]
+        struct Found {
+            step: u64,
+            time: f64,
+            what: String,
+            id: u64,
+            pos: Vec<f64>,
+        }
+        let comm = self.ex.comm();
+        if comm.size() == 1 {
+            return e.into();
+        }
+        let mine = match &e {
+            SolverError::Unstable { step, time, what, id, pos } => {
+                Some(Found { step: *step, time: *time, what: what.clone(), id: *id, pos: pos.clone() })
+            }
+            _ => None,
+        };
+        let encoded = serde_json::to_vec(&mine).unwrap_or_default();
+        let chosen = match comm.gather(encoded) {
+            Ok(Some(parts)) => {
+                let found = parts.iter().filter_map(|p| serde_json::from_slice::<Option<Found>>(p).ok().flatten());
+                serde_json::to_vec(&found.min_by_key(|f| f.id)).unwrap_or_default()
+            }
+            Ok(None) => Vec::new(),
+            Err(c) => return c.into(),
+        };
+        match comm.broadcast(chosen).map(|b| serde_json::from_slice::<Option<Found>>(&b)) {
+            Ok(Ok(Some(f))) => {
+                SolverError::Unstable { step: f.step, time: f.time, what: f.what, id: f.id, pos: f.pos }.into()
+            }
+            Ok(_) => e.into(),
+            Err(c) => c.into(),
+        }
+    }
+}
+
+/// All owned particles of all ranks at rank 0, in id order (`None` on the other ranks).
+pub fn gather_particles<C: Comm + ?Sized, const D: usize>(
+    comm: &mut C,
+    solver: &Solver<D>,
+) -> Result<Option<Particles<D>>, RunError> {
+    let ps = solver.particles();
+    let n = solver.sub.n_owned();
+    let mut bytes = Vec::with_capacity(n * Particles::<D>::PACKED_SIZE);
+    ps.pack(&(0..n as u32).collect::<Vec<_>>(), &mut bytes);
+    let Some(parts) = comm.gather(bytes)? else { return Ok(None) };
+    let mut all = Particles::default();
+    for p in &parts {
+        all.unpack_append(p).map_err(|e| RunError::Invariant(format!("gathering particles: {e}")))?;
+    }
+    let mut order: Vec<u32> = (0..all.len() as u32).collect();
+    order.sort_by_key(|&i| all.id[i as usize]);
+    let mut sorted = Particles::default();
+    all.gather_into(&order, &mut sorted);
+    Ok(Some(sorted))
+}
+
+/// What a command does on each rank ([`on_ranks`]).
+pub trait RankJob: Sync {
+    type Output: Send;
+    type Error: KnockOn + From<RunError> + Send;
+    /// The job on one rank of `comm`; rank 0 returns `Some`.
+    fn run<C: Comm>(&self, comm: &mut C) -> Result<Option<Self::Output>, Self::Error>;
+}
+
+/// Runs `job` under MPI when launched by `mpirun` (feature `mpi`), else on `ranks`
+/// in-process ranks (threads and channels); rank 0's output (`None` on other MPI ranks).
+/// A failing rank disconnects the others: the cause is reported, not the disconnections.
+pub fn on_ranks<J: RankJob>(ranks: Option<usize>, job: &J) -> Result<Option<J::Output>, J::Error> {
+    #[cfg(feature = "mpi")]
+    if eisph_runtime::mpi::launched_by_mpi() {
+        let mut comm = eisph_runtime::mpi::MpiComm::init().map_err(|e| J::Error::from(RunError::Comm(e)))?;
+        return job.run(&mut comm);
+    }
+    let n = ranks.unwrap_or(1).max(1);
+    let results = eisph_runtime::run_ranks(n, |mut comm| job.run(&mut comm));
+    let mut first_error: Option<J::Error> = None;
+    let mut output = None;
+    for r in results {
+        match r {
+            Ok(Some(o)) => output = Some(o),
+            Ok(None) => {}
+            Err(e) => {
+                if first_error.as_ref().is_none_or(|f| f.is_knock_on() && !e.is_knock_on()) {
+                    first_error = Some(e);
+                }
+            }
+        }
+    }
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(output),
+    }
+}
