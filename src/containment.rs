@@ -12,12 +12,11 @@
 //! surveys are combined in rank order ([`Survey::combine`]), so the reported particle is
 //! the same on any decomposition: the deepest through a wall, the lowest id on ties.
 
-use crate::driver::{Control, Observer, Run, RunError};
-use crate::scene::{OnFailure, Scene, WallKind};
+use crate::scene::{Scene, WallKind};
 use crate::setup::Domain;
 use eisph_physics::geometry::Aabb;
-use eisph_physics::{Kind, Params, Particles, StepStats, Vector};
-use eisph_runtime::Comm;
+use eisph_physics::{Kind, Params, Particles, Vector};
+use eisph_runtime::{Comm, CommError};
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::fmt;
@@ -410,68 +409,14 @@ impl Tracker {
     }
 }
 
-/// The containment check of every `eisph run`: surveys each rank's fluid after each step,
-/// warns at the first particle through a wall (or stops the run with
-/// `[checks] walls = "error"`), and gives `summary.json` its [`Containment`].
-pub struct Check {
-    on_failure: OnFailure,
-    tracker: Tracker,
-    /// Where rank 0 prints the warning without breaking the progress bar.
-    bar: indicatif::ProgressBar,
-}
-
-impl Check {
-    pub fn new(scene: &Scene, bar: indicatif::ProgressBar) -> Self {
-        Self { on_failure: scene.checks.walls, tracker: Tracker::default(), bar }
-    }
-
-    /// Collective: the run's containment, on rank 0.
-    pub fn summary<C: Comm + ?Sized, const D: usize>(
-        &self,
-        run: &mut Run<'_, C, D>,
-    ) -> Result<Option<Containment>, RunError> {
-        let dx = run.solver.params().dx;
-        match run.comm().gather(self.tracker.encode_ids())? {
-            Some(parts) => Ok(Some(
-                self.tracker
-                    .summary(&parts, dx)
-                    .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?,
-            )),
-            None => Ok(None),
-        }
-    }
-}
-
-impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Check {
-    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
-        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
-        let combined = combine_surveys(run.comm(), &local, D)?;
-        let (step, time) = (run.solver.steps(), run.solver.time());
-        if self.tracker.record(step, time, &local, combined, stats.guarded)
-            && let Some(offender) = self.tracker.first.as_ref().map(|f| f.particle.clone())
-        {
-            if self.on_failure == OnFailure::Error {
-                return Err(RunError::ThroughWall { step, time, offender });
-            }
-            if run.rank() == 0 {
-                self.bar.suspend(|| {
-                    eprintln!(
-                        "warning: step {step} (t = {time:.6} s): {offender} — it went through the wall; summary.json counts all that do ([checks] walls = \"error\" stops the run instead)"
-                    )
-                });
-            }
-        }
-        Ok(Control::Continue)
-    }
-}
-
 /// Every rank's containment survey combined in rank order, on every rank (a gather and a
 /// broadcast).
-pub fn combine_surveys<C: Comm + ?Sized>(comm: &mut C, local: &Survey, dim: usize) -> Result<Survey, RunError> {
+pub fn combine_surveys<C: Comm + ?Sized>(comm: &mut C, local: &Survey, dim: usize) -> Result<Survey, CommError> {
     if comm.size() == 1 {
         return Ok(local.clone());
     }
-    let bad = || RunError::Invariant("combining containment surveys: bad message".into());
+    let rank = comm.rank();
+    let bad = || CommError::Other { rank, message: "combining containment surveys: bad message".into() };
     let combined = match comm.gather(local.encode())? {
         Some(parts) => {
             let mut all = Survey::default();

@@ -266,7 +266,8 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     if o.failure.is_empty() { String::new() } else { format!("  FAILED: {}", o.failure) }
                 );
             }
-            say!("study.csv and pareto.png in {}", out.display());
+            let ranks = outcomes.first().map_or(1, |o| o.ranks);
+            say!("study.csv and pareto.png in {} ({ranks} rank(s))", out.display());
             Ok(())
         }
         Command::Stress {
@@ -314,7 +315,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             for s in &report.searches {
                 say!("{s}");
             }
-            say!("stress.csv in {}", out.display());
+            say!("stress.csv in {} ({} rank(s))", out.display(), report.ranks);
             Ok(())
         }
         Command::Check { scene } => {

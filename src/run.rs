@@ -6,13 +6,13 @@
 //! one MPI process per rank under `mpirun` (feature `mpi`). Rank 0 gathers what it writes;
 //! particles are written in id order, so files do not depend on the decomposition. The
 //! outputs are observers of the driver's loop: [`Snapshots`], [`GaugeSampler`],
-//! [`Progress`] and the containment check ([`crate::containment::Check`]).
+//! [`Progress`] and the containment check ([`ContainmentCheck`]).
 
-use crate::containment::{self, Containment};
+use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::gauges::{Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotWriter, write_atomic};
-use crate::scene::Scene;
+use crate::scene::{OnFailure, Scene};
 use eisph_physics::particles::Codec;
 use eisph_physics::{Kind, Solver, StepStats};
 use eisph_ranks::Split;
@@ -287,6 +287,61 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Progress {
     }
 }
 
+/// The containment check of every `eisph run` ([`crate::containment`]): surveys each rank's fluid after each step,
+/// warns at the first particle through a wall (or stops the run with
+/// `[checks] walls = "error"`), and gives `summary.json` its [`Containment`].
+pub struct ContainmentCheck {
+    on_failure: OnFailure,
+    tracker: Tracker,
+    /// Where rank 0 prints the warning without breaking the progress bar.
+    bar: indicatif::ProgressBar,
+}
+
+impl ContainmentCheck {
+    pub fn new(scene: &Scene, bar: indicatif::ProgressBar) -> Self {
+        Self { on_failure: scene.checks.walls, tracker: Tracker::default(), bar }
+    }
+
+    /// Collective: the run's containment, on rank 0.
+    pub fn summary<C: Comm + ?Sized, const D: usize>(
+        &self,
+        run: &mut Run<'_, C, D>,
+    ) -> Result<Option<Containment>, RunError> {
+        let dx = run.solver.params().dx;
+        match run.comm().gather(self.tracker.encode_ids())? {
+            Some(parts) => Ok(Some(
+                self.tracker
+                    .summary(&parts, dx)
+                    .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?,
+            )),
+            None => Ok(None),
+        }
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for ContainmentCheck {
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
+        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
+        let combined = combine_surveys(run.comm(), &local, D)?;
+        let (step, time) = (run.solver.steps(), run.solver.time());
+        if self.tracker.record(step, time, &local, combined, stats.guarded)
+            && let Some(offender) = self.tracker.first.as_ref().map(|f| f.particle.clone())
+        {
+            if self.on_failure == OnFailure::Error {
+                return Err(RunError::ThroughWall { step, time, offender });
+            }
+            if run.rank() == 0 {
+                self.bar.suspend(|| {
+                    eprintln!(
+                        "warning: step {step} (t = {time:.6} s): {offender} — it went through the wall; summary.json counts all that do ([checks] walls = \"error\" stops the run instead)"
+                    )
+                });
+            }
+        }
+        Ok(Control::Continue)
+    }
+}
+
 fn run_rank<C: Comm + ?Sized, const D: usize>(
     comm: &mut C,
     scene: &Scene,
@@ -301,7 +356,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     }
     let counts = run.counts;
     let mut progress = Progress::new(root && opts.progress, end, counts.total);
-    let mut check = containment::Check::new(scene, progress.bar.clone());
+    let mut check = ContainmentCheck::new(scene, progress.bar.clone());
     let mut snapshots = Snapshots::new(scene, &opts.out, root, &run.solver)?;
     let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
     let started = Instant::now();

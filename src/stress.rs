@@ -401,6 +401,8 @@ impl fmt::Display for DtSearch {
 pub struct StressReport {
     pub runs: Vec<RunReport>,
     pub searches: Vec<DtSearch>,
+    /// Ranks every run ran on.
+    pub ranks: usize,
 }
 
 /// Runs every variant the options ask for (the product of α and K values; with a Δt search,
@@ -445,7 +447,7 @@ impl RankJob for StressJob<'_> {
         let base = Variant::of(scene);
         let alphas = if opts.alphas.is_empty() { vec![base.alpha] } else { opts.alphas.clone() };
         let sweeps = if opts.sweeps.is_empty() { vec![base.sweeps] } else { opts.sweeps.clone() };
-        let mut report = StressReport::default();
+        let mut report = StressReport { ranks: comm.size(), ..StressReport::default() };
         let limits = Limits { length: opts.length, settle_time: opts.settle_time, max_ke: opts.max_ke };
         for &alpha in &alphas {
             for &k in &sweeps {
@@ -884,7 +886,7 @@ impl<const D: usize> Checks<D> {
     /// Collective: fluid through walls and outside the domain, all ranks together.
     fn survey<C: Comm + ?Sized>(&self, run: &mut Run<'_, C, D>) -> Result<crate::containment::Survey, RunError> {
         let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
-        crate::containment::combine_surveys(run.comm(), &local, D)
+        Ok(crate::containment::combine_surveys(run.comm(), &local, D)?)
     }
 }
 

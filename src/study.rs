@@ -214,6 +214,8 @@ pub struct Outcome {
     pub dx: f64,
     pub particles: usize,
     pub fluid: usize,
+    /// Ranks the variant ran on.
+    pub ranks: usize,
     pub steps: u64,
     pub mean_dt: f64,
     pub wall_s: f64,
@@ -365,6 +367,7 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
     cfg: &RunConfig,
 ) -> Result<Option<Outcome>, StudyError> {
     let mut run = Run::<C, D>::new(comm, scene, cfg)?;
+    let ranks = run.ranks();
     let counts = run.counts;
     let particles = counts.total;
     let end = scene.simulation.end_time_s;
@@ -421,6 +424,7 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
         dx: scene.simulation.dx_m,
         particles,
         fluid: counts.fluid,
+        ranks,
         steps,
         mean_dt: solver.time() / steps_f,
         wall_s,
@@ -521,7 +525,7 @@ fn write_csv(path: &Path, axes: &[(String, Vec<String>)], outcomes: &[Outcome]) 
         let _ = write!(s, "{name},");
     }
     s.push_str(
-        "solver,dx_m,particles,fluid,steps,mean_dt_s,wall_s,us_per_particle_step,bytes_per_particle,metric,error,\
+        "solver,dx_m,particles,fluid,ranks,steps,mean_dt_s,wall_s,us_per_particle_step,bytes_per_particle,metric,error,\
          secondary,lead,isph_iterations_per_step,failure\n",
     );
     for o in outcomes {
@@ -530,11 +534,12 @@ fn write_csv(path: &Path, axes: &[(String, Vec<String>)], outcomes: &[Outcome]) 
         }
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},\"{}\"",
+            "{},{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},\"{}\"",
             o.solver,
             o.dx,
             o.particles,
             o.fluid,
+            o.ranks,
             o.steps,
             o.mean_dt,
             o.wall_s,

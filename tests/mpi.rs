@@ -2,7 +2,8 @@
 //! dam_break_2d and dam_break_3d give the same particles, bit for bit, as one in-process
 //! rank, and the runs really had 2 and 3 ranks (`--expect-ranks`, and the summary says
 //! `mpi`): a binary linked to one MPI but launched by another would run as separate size-1
-//! processes. scripts/test runs the suite with `--features mpi`.
+//! processes. `eisph study` and `eisph stress` under `mpirun -np 2` give what one rank gives
+//! (and say they ran on 2 ranks). scripts/test runs the suite with `--features mpi`.
 
 #![cfg(feature = "mpi")]
 
@@ -32,6 +33,88 @@ fn scene_file(case: &str, overrides: &[&str]) -> TempScene {
     let path = common::root().join("cases").join(format!(".mpi-test-{}-{case}.toml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     TempScene(path)
+}
+
+/// `mpirun -np N eisph ARGS…` from the repository root; its standard output.
+fn mpirun_eisph(np: usize, args: &[&str]) -> String {
+    let o = Command::new("mpirun")
+        .args(["--allow-run-as-root", "--oversubscribe", "--bind-to", "none", "-np", &np.to_string()])
+        .arg(env!("CARGO_BIN_EXE_eisph"))
+        .args(args)
+        .current_dir(common::root())
+        .output()
+        .expect("mpirun (scripts/test installs openmpi-bin)");
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "mpirun -np {np} eisph {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    stdout
+}
+
+fn scratch(tag: &str) -> std::path::PathBuf {
+    let out = std::env::temp_dir().join(format!("eisph-mpi-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    out
+}
+
+#[test]
+fn study_under_mpi_gives_the_errors_of_one_rank() {
+    let (one, two) = (scratch("study-1"), scratch("study-2"));
+    let args = |out: &Path| -> Vec<String> {
+        ["study", "cases/hydrostatic_2d.toml", "--vary", "dx=0.1,0.05", "--threads", "1", "--quiet", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain([out.to_str().unwrap().to_string()])
+            .collect()
+    };
+    let a = args(&one);
+    let o = Command::new(env!("CARGO_BIN_EXE_eisph")).args(&a).current_dir(common::root()).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = args(&two);
+    let text = mpirun_eisph(2, &b.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(text.contains("(2 rank(s))"), "the study ran on 2 MPI ranks:\n{text}");
+    let read = |p: &Path| std::fs::read_to_string(p.join("study.csv")).unwrap();
+    let (ta, tb) = (read(&one), read(&two));
+    // the same errors and steps; wall times and ranks differ
+    let keep = |t: &str| -> Vec<Vec<String>> {
+        let mut lines = t.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let cols: Vec<usize> = ["dx", "steps", "error", "secondary", "failure"]
+            .iter()
+            .map(|k| header.iter().position(|h| h == k).unwrap())
+            .collect();
+        lines
+            .map(|l| {
+                let c: Vec<&str> = l.split(',').collect();
+                cols.iter().map(|&i| c[i].to_string()).collect()
+            })
+            .collect()
+    };
+    assert_eq!(keep(&ta), keep(&tb), "study.csv of one rank:\n{ta}\nof 2 MPI ranks:\n{tb}");
+    std::fs::remove_dir_all(&one).ok();
+    std::fs::remove_dir_all(&two).ok();
+}
+
+#[test]
+fn stress_under_mpi_finds_the_limits_of_one_rank() {
+    let (one, two) = (scratch("stress-1"), scratch("stress-2"));
+    let base = ["stress", "cases/dam_break_2d.toml", "--dt-search", "2e-4,2e-3", "--threads", "1", "--out"];
+    let o =
+        Command::new(env!("CARGO_BIN_EXE_eisph")).args(base).arg(&one).current_dir(common::root()).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut args: Vec<&str> = base.to_vec();
+    args.push(two.to_str().unwrap());
+    let text = mpirun_eisph(2, &args);
+    assert!(text.contains("(2 rank(s))"), "the stress runs ran on 2 MPI ranks:\n{text}");
+    let read = |p: &Path, f: &str| std::fs::read_to_string(p.join(f)).unwrap();
+    assert_eq!(read(&one, "dt_search.csv"), read(&two, "dt_search.csv"), "the same limit, check, step and particle");
+    let decided =
+        |t: String| -> Vec<String> { t.lines().map(|l| l.split(',').skip(18).collect::<Vec<_>>().join(",")).collect() };
+    assert_eq!(
+        decided(read(&one, "stress.csv")),
+        decided(read(&two, "stress.csv")),
+        "status, check, step, diagnosis of every run"
+    );
+    std::fs::remove_dir_all(&one).ok();
+    std::fs::remove_dir_all(&two).ok();
 }
 
 fn mpirun(np: usize, scene: &Path, out: &Path) -> serde_json::Value {
