@@ -34,8 +34,8 @@ fn number(row: &std::collections::HashMap<String, String>, key: &str) -> f64 {
 }
 
 /// Still water at dx = 0.1 and 0.05 after the 1 s gravity ramp and 0.5 s of settling, with
-/// the three solvers. Measured: EISPH 1.43 % → 0.57 %, WCSPH 0.33 % → 0.38 % (its floor is
-/// the compression of a weakly compressible fluid, ∝ 1/c0², not dx), ISPH 1.19 % → 0.88 %
+/// the three solvers. Measured: EISPH 1.70 % → 0.56 %, WCSPH 0.33 % → 0.38 % (its floor is
+/// the compression of a weakly compressible fluid, ∝ 1/c0², not dx), ISPH 2.06 % → 1.67 %
 /// (its surface sinks: see the README). Checks the hydrostatic error is what
 /// tests/hydrostatic.rs would accept (≤ 2 %; ISPH ≤ 3 %), that EISPH's falls with dx, and
 /// that the fixed Δt followed dx (Δt ∝ dx; WCSPH's is also held by its acoustic limit

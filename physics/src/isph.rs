@@ -27,7 +27,7 @@ use crate::error::ExchangeError;
 use crate::exchange::{Exchange, Field};
 use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
-use crate::stages::{Constants, WallPressure};
+use crate::stages::{self, Constants, WallPressure};
 use crate::subdomain::Subdomain;
 use crate::vector::Vector;
 use rayon::ThreadPool;
@@ -97,12 +97,16 @@ fn ldexp(mut v: f64, mut k: i32) -> f64 {
 }
 
 /// One solve's view of a subdomain: its particles and lists, the stage constants, the
-/// Krylov scratch, the source term B of the step and the worker pool.
+/// Krylov scratch, the source term B and u* of the step, and the worker pool.
 pub(crate) struct Isph<'a, const D: usize> {
     pub sub: &'a mut Subdomain<D>,
     pub consts: &'a Constants,
     pub krylov: &'a mut Krylov,
     pub source: &'a [f64],
+    /// u* and Δt of the step: the extrapolated walls' boundary condition takes a share of
+    /// the fluid's normal velocity ([`stages::mirror_acceleration`]).
+    pub vel_star: &'a [Vector<D>],
+    pub dt: f64,
     pub pool: Option<&'a ThreadPool>,
 }
 
@@ -279,21 +283,26 @@ impl<const D: usize> Isph<'_, D> {
             Some(pool) => pool.install(|| k.a.par_iter_mut().zip(blocks).for_each(fill)),
             None => k.a.par_iter_mut().zip(blocks).for_each(fill),
         }
-        let source = self.source;
+        let (source, vel_star, dt) = (self.source, self.vel_star, self.dt);
         for (b, cache) in blocks.iter().zip(&k.a) {
             let mut at = 0;
             for (li, i) in b.range().enumerate() {
                 let (mut sum_a, mut shift) = (0.0, 0.0);
                 if extrapolated(i) {
+                    let into_wall = -stages::wall_normal(&c, b, li, &ps.kind, &ps.pos);
                     for &j in b.of(li) {
                         let j = j as usize;
-                        shift += cache[at] * c.rho0 * g.dot(ps.pos[i] - ps.pos[j]); // [Adami 2012]
+                        if cache[at] != 0.0 {
+                            let a = stages::mirror_acceleration(&c, into_wall, vel_star[j], g, dt);
+                            shift += cache[at] * c.rho0 * a.dot(ps.pos[i] - ps.pos[j]); // [Adami 2012]
+                        }
                         at += 1;
                     }
                     (k.diag[i], k.rhs[i]) = if k.active[i] > 0.0 { (1.0, shift) } else { (1.0, 0.0) };
                     continue;
                 }
                 let mut sum_mirrored = 0.0;
+                let (mut offset, mut towards_wall) = (Vector::<D>::ZERO, Vector::<D>::ZERO);
                 for &j in b.of(li) {
                     let j = j as usize;
                     let mut a = cache[at];
@@ -301,13 +310,20 @@ impl<const D: usize> Isph<'_, D> {
                     if mirrored(i, j) {
                         let r = ps.pos[i] - ps.pos[j];
                         let r2 = r.norm2();
-                        a = c.laplacian_weight(r2, kernel.f(r2.sqrt()));
+                        let f = kernel.f(r2.sqrt());
+                        a = c.laplacian_weight(r2, f);
                         sum_mirrored += a;
-                        shift += a * c.rho0 * g.dot(-r);
+                        offset -= r * a;
+                        towards_wall += r * f;
                     } else if ps.kind[j] == Kind::Dummy && k.active[j] > 0.0 {
                         shift += a * k.offset[j];
                     }
                     sum_a += a;
+                }
+                if sum_mirrored > 0.0 {
+                    let n = towards_wall.norm();
+                    let into_wall = if n > 0.0 { towards_wall * (1.0 / n) } else { Vector::ZERO };
+                    shift += c.rho0 * stages::mirror_acceleration(&c, into_wall, vel_star[i], g, dt).dot(offset);
                 }
                 let diag = sum_a.max(c.a0) - sum_mirrored;
                 if k.active[i] > 0.0 && ps.kind[i] != Kind::Dummy && diag > 0.0 {

@@ -327,6 +327,8 @@ impl<const D: usize> Solver<D> {
             consts: &self.consts,
             krylov: &mut self.krylov,
             source: &self.scratch.source,
+            vel_star: &self.scratch.vel_star,
+            dt: self.dt_next,
             pool: self.pool.as_deref(),
         }
         .solve(ex, g, tolerance, max_iterations)

@@ -315,7 +315,7 @@ fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
 
 /// A wall particle's normal: away from its boundary neighbours (−Σ_b ∇W_wb, unit length).
 #[inline]
-fn wall_normal<const D: usize>(
+pub(crate) fn wall_normal<const D: usize>(
     c: &Constants,
     nb: &BlockNeighbours,
     li: usize,
