@@ -1,4 +1,5 @@
-//! Still water in a tank (cases/hydrostatic_2d, hydrostatic_3d): after gravity is ramped in,
+//! Still water in a tank (cases/hydrostatic_2d, hydrostatic_3d as a narrower column): after
+//! gravity is ramped in,
 //! the pressure of every fluid particle deeper than 3 dx is ρ0 g (H − z) within 2 % (relative
 //! L2), the error falls as dx halves, no particle leaves the tank, nothing turns NaN, and the
 //! free surface stays within 1 dx of H through 10 000 steps.
@@ -20,12 +21,17 @@ struct Outcome {
 
 /// Runs a hydrostatic case to its end and measures it.
 fn settle<const D: usize>(name: &str, dx: f64, dt: f64, end: f64, fill: f64, tank_hi: &[f64]) -> Outcome {
+    let hi = |v: &[f64]| format!("[{}]", v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", "));
+    let mut water = tank_hi.to_vec();
+    water[D - 1] = fill;
     let scene = case_with(
         name,
         &[
             ("simulation.dx_m", &format!("{dx:?}")),
             ("time_step.dt_s", &format!("{dt:?}")),
             ("simulation.end_time_s", &format!("{end:?}")),
+            ("wall[0].max_m", &hi(tank_hi)),
+            ("fluid_block[0].max_m", &hi(&water)),
         ],
     );
     let (mut solver, domain) = setup::solver::<D>(&scene).expect("scene builds");
@@ -85,10 +91,11 @@ fn hydrostatic_2d_two_resolutions() {
 
 #[test]
 fn hydrostatic_3d_two_resolutions() {
-    // C = 0.028. The fine run stops 0.5 s after the ramp (9 600 steps) to keep the suite
-    // short; the coarse one holds still water for 10 000 steps.
-    let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.5, 0.5, 1.1]);
-    let fine = settle::<3>("hydrostatic_3d", 0.025, 1.5625e-4, 1.5, 1.0, &[0.5, 0.5, 1.1]);
+    // C = 0.028. A 0.4 m square column (the case's is 0.5 m: 22 k particles at dx = 0.025
+    // instead of 30 k) and the fine run stopping 0.5 s after the ramp (9 600 steps) keep the
+    // suite short; the coarse one holds still water for 10 000 steps.
+    let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.4, 0.4, 1.1]);
+    let fine = settle::<3>("hydrostatic_3d", 0.025, 1.5625e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);
     assert!(coarse.steps >= 10_000 && fine.steps >= 9_600);
     for o in [&coarse, &fine] {
         assert!(o.error <= 0.02, "L2 error {:.4} above 2 %", o.error);

@@ -59,7 +59,7 @@ fn scratch(tag: &str) -> std::path::PathBuf {
 fn study_under_mpi_gives_the_errors_of_one_rank() {
     let (one, two) = (scratch("study-1"), scratch("study-2"));
     let args = |out: &Path| -> Vec<String> {
-        ["study", "cases/hydrostatic_2d.toml", "--vary", "dx=0.1,0.05", "--threads", "1", "--quiet", "--out"]
+        ["study", "cases/hydrostatic_2d.toml", "--vary", "dx=0.1,end_time=1.5", "--threads", "1", "--quiet", "--out"]
             .iter()
             .map(|s| s.to_string())
             .chain([out.to_str().unwrap().to_string()])
@@ -95,8 +95,11 @@ fn study_under_mpi_gives_the_errors_of_one_rank() {
 
 #[test]
 fn stress_under_mpi_finds_the_limits_of_one_rank() {
+    // a/20 and three bisections: the in-process test (tests/ranks.rs) runs the shipped a/40
     let (one, two) = (scratch("stress-1"), scratch("stress-2"));
-    let base = ["stress", "cases/dam_break_2d.toml", "--dt-search", "2e-4,2e-3", "--threads", "1", "--out"];
+    let scene = scene_file("dam_break_2d", &["dx_m=0.0073"]);
+    let path = scene.0.to_str().unwrap().to_string();
+    let base = ["stress", &path, "--dt-search", "2e-4,2e-3", "--bisections", "3", "--threads", "1", "--out"];
     let o =
         Command::new(env!("CARGO_BIN_EXE_eisph")).args(base).arg(&one).current_dir(common::root()).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
