@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Stability stress runs, the long versions of tests/stress.rs (`eisph stress`, src/stress.rs).
 # Prints one line per run and one per Δt search; each job's stress.csv and dt_search.csv are
-# in $OUT/<job>/. Two queues of one-thread jobs run side by side (~12 min on 2 cores).
+# in $OUT/<job>/. Two queues of one-thread jobs run side by side (~7 min on 2 cores).
 #
 #   benches/stress.sh
 #
@@ -14,7 +14,7 @@
 #   sweeps-0.05        dx 0.05, C = 0.026, 20 000 steps: K = 1, 2, 4, 8
 #   still-dt-0.05      dx 0.05, to 12.5 s: largest fixed Δt keeping KE/(M g H) ≤ 1e-4
 # dam break (dam_break_2d, shipped a/40, to 0.3 s):
-#   dam-alpha          largest stable fixed Δt in [2e-4, 2e-3] for α = 0 … 0.1 (K = 1)
+#   dam-alpha          largest stable fixed Δt in [2e-4, 2e-3] for α = 0 … 0.1 (the case's K = 2)
 #   dam-sweeps         the same for K = 1, 2, 4, 8 (α = 2e-5)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."

@@ -149,6 +149,11 @@ fn marrone_pressure_sensors_against_de_courcy() {
         }
     }
     assert!(all_finite(solver.particles()));
+    assert_eq!(
+        through_tank_walls(solver.particles(), &[0.0, 0.0], &[wall_x, 2.4], scene.simulation.dx_m),
+        0,
+        "fluid went through a wall"
+    );
     for (k, (name, _)) in sensors.iter().enumerate() {
         let file = reference(&format!("decourcy_pressure_sensor_{name}.csv"));
         let exp = reference::read_csv_columns(&file, "time", name).expect("reference");

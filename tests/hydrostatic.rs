@@ -1,8 +1,8 @@
-//! Still water in a tank (cases/hydrostatic_2d, hydrostatic_3d as a narrower column): after
-//! gravity is ramped in,
-//! the pressure of every fluid particle deeper than 3 dx is ρ0 g (H − z) within 2 % (relative
-//! L2), the error falls as dx halves, no particle leaves the tank, nothing turns NaN, and the
-//! free surface stays within 1 dx of H through 10 000 steps.
+//! Still water in a tank (cases/hydrostatic_2d, and hydrostatic_3d as a narrower column):
+//! after gravity is ramped in, the pressure of every fluid particle deeper than 3 dx is
+//! ρ0 g (H − z) within 2 % (relative L2), the error falls as dx halves, no particle leaves
+//! the tank, nothing turns NaN, and the free surface stays within 1 dx of H through
+//! 10 000 steps.
 
 mod common;
 

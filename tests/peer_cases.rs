@@ -7,7 +7,7 @@
 //!   with like;
 //! - the 3-D case at dx = 0.04 m (its boxes rounded to whole spacings) runs through the
 //!   impact on the obstacle with a finite P1 series that is zero before the surge arrives
-//!   and positive after.
+//!   and positive after, and no fluid through a wall after any step.
 
 mod common;
 
@@ -57,7 +57,8 @@ fn coarse_3d_dam_break_gives_a_finite_p1_series() {
     let dir = std::env::temp_dir().join(format!("eisph-peer-cases-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let opts = RunOptions { out: dir.clone(), end_time: Some(0.5), ..RunOptions::default() };
-    run(&scene, &opts).expect("run").expect("rank 0 summary");
+    let summary = run(&scene, &opts).expect("run").expect("rank 0 summary");
+    assert_eq!(summary.containment.fluid_through_walls, 0, "{:?}", summary.containment.first_through_wall);
     let csv = std::fs::read_to_string(dir.join("gauges.csv")).expect("gauges.csv");
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();

@@ -50,9 +50,9 @@ fn still_water_20000_steps_keeps_its_pressure_and_stays_still() {
     // C = Δt √(2 g H)/dx = 0.026 (Δt = 3.125e-4 s), 6.25 s with a 1 s gravity ramp. Measured:
     // noise 0.30 % of ρ0 g H at the end, 0.49 % the largest sample after the ramp;
     // KE/(M g H) 6.3e-6 at the end, 2.0e-5 the largest after the ramp; pressure L2 error 0.48 %.
-    // At the shipped C = 0.053 (Δt = 6.25e-4 s) the same water does not stay still: KE
-    // doubles about every second and a particle reaches the side wall's layer at step
-    // ~10 100 (benches/stress.sh).
+    // At C = 0.053 (Δt = 6.25e-4 s) the same water does not stay still: over 50 000 steps
+    // its KE reaches 2e-3 M g H and the noise 1.2 % (benches/stress.sh; before the walls took
+    // the fluid's pressure a particle crossed the side wall at step 10 122).
     let scene = still_water(3.125e-4);
     let (r, state) = run_2d(&scene, Variant::of(&scene), steps(20_000));
     assert_sound(&scene, &r, &state, &[2.0, 1.0]);
