@@ -12,15 +12,16 @@
 //! operations (gathers for output, reductions for checks) line up; what only rank 0 does
 //! (writing files, printing) it decides by `run.rank()`.
 
+use crate::balance::Balancer;
 use crate::containment::Walls;
 use crate::gauges::GaugeError;
 use crate::output::OutputError;
-use crate::scene::Scene;
+use crate::scene::{Balance, Scene};
 use crate::setup::{self, Domain, SetupError};
-use eisph_decomposition::DecompositionError;
+use eisph_decomposition::{DecompositionError, SliceGrid};
 use eisph_physics::neighbours::CellGrid;
 use eisph_physics::{Particles, Solver, SolverError, StepStats, Vector};
-use eisph_ranks::{Decomposed, Split, decompose, layout, owned_part};
+use eisph_ranks::{Decomposed, Split, decompose, layout, modelled_cost, owned_part};
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
 use eisph_runtime::{Comm, CommError, CommStats, Trace};
 use serde::{Deserialize, Serialize};
@@ -40,6 +41,8 @@ pub enum RunError {
     Gauge(#[from] GaugeError),
     #[error(transparent)]
     Comm(#[from] CommError),
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
     #[error("decomposition: {0}")]
     Decomposition(#[from] DecompositionError),
     #[error("{0}")]
@@ -82,6 +85,12 @@ pub struct RunConfig {
     pub trace: bool,
     /// Fail unless the run has exactly this many ranks (guards against an MPI mismatch).
     pub expect_ranks: Option<usize>,
+    /// Overrides the scene's `[parallel] balance` and `rebalance_every`.
+    pub balance: Option<Balance>,
+    pub rebalance_every: Option<u64>,
+    /// (rank, factor): that rank's steps take `factor` times their own time (benchmarks:
+    /// a slower node, or a rank sharing its cores).
+    pub slow_rank: Option<(usize, f64)>,
 }
 
 /// Particle counts by kind.
@@ -156,6 +165,10 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     pub traffic: CommStats,
     /// Wall time spent in steps (observers excluded) [s].
     pub step_seconds: f64,
+    /// The load balancer: windows of measured times, the faces' iteration on rank 0.
+    pub balancer: Balancer,
+    /// Neighbours of a particle in the bulk, for the modelled cost.
+    full_neighbourhood: f64,
 }
 
 impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
@@ -171,6 +184,11 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 comm.backend()
             )));
         }
+        if let Some((r, _)) = cfg.slow_rank
+            && r >= size
+        {
+            return Err(RunError::Options(format!("--slow-rank names rank {r}, but the run has {size} rank(s)")));
+        }
         let split = cfg.split.unwrap_or_else(|| Split::for_ranks(size, D));
         if split.ranks() != size {
             return Err(RunError::Options(format!(
@@ -181,6 +199,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             )));
         }
         let built = setup::build::<D>(scene)?;
+        let reach = built.params.kernel(D).support() / built.params.dx;
         let counts = Counts::of(built.particles.count_by_kind());
         let support = built.params.kernel(D).support();
         let domain = built.domain;
@@ -207,6 +226,20 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         if let Some(t) = &trace {
             solver.set_recorder(t.clone());
         }
+        let par = scene.parallel.unwrap_or_default();
+        let slow = cfg.slow_rank.filter(|&(r, _)| r == rank).map_or(1.0, |(_, f)| f);
+        let balancer = Balancer::new(
+            cfg.balance.unwrap_or(par.balance),
+            cfg.rebalance_every.unwrap_or(par.rebalance_every),
+            split.columns,
+            rank == 0,
+            slow,
+        );
+        let full_neighbourhood = if D == 2 {
+            std::f64::consts::PI * reach * reach
+        } else {
+            4.0 / 3.0 * std::f64::consts::PI * reach.powi(3)
+        };
         let mut ex = Decomposed::new(comm, slices, global);
         solver.prepare(&mut ex)?;
         ex.comm().take_stats();
@@ -221,6 +254,8 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             trace,
             traffic: CommStats::default(),
             step_seconds: 0.0,
+            balancer,
+            full_neighbourhood,
         })
     }
 
@@ -250,13 +285,15 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         }
         while !stop.reached(&self.solver) {
             let stats = self.step()?;
+            if self.ranks() > 1 && self.balancer.due(self.solver.steps()) {
+                self.rebalance()?;
+            }
             let mut stopped = false;
             for o in observers.iter_mut() {
                 stopped |= o.after_step(self, &stats)? == Control::Stop;
             }
             let s = self.ex.comm().take_stats();
-            self.traffic.messages += s.messages;
-            self.traffic.bytes += s.bytes;
+            self.traffic.add(s);
             if stopped {
                 break;
             }
@@ -274,6 +311,11 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         }
         let started = Instant::now();
         let result = self.solver.step_with(&mut self.ex);
+        let comm = self.ex.comm().take_stats();
+        self.traffic.add(comm);
+        if result.is_ok() {
+            self.balancer.record(started, comm.wait_seconds());
+        }
         self.step_seconds += started.elapsed().as_secs_f64();
         let stats = match result {
             Ok(s) => s,
@@ -291,6 +333,52 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             )));
         }
         Ok(stats)
+    }
+
+    /// The end of a balancer window: every rank's figures go to rank 0, which logs them and
+    /// (by policy) moves the faces; then every rank takes the new grid, hands over the
+    /// particles it no longer owns, and rebuilds its halo and lists. Results do not change
+    /// (DESIGN §4): only who computes which particle.
+    fn rebalance(&mut self) -> Result<(), RunError> {
+        let start = Instant::now();
+        let (measured, wall) = self.balancer.take_window();
+        let count = self.solver.sub.n_owned();
+        let cost = modelled_cost(&self.solver.sub, self.full_neighbourhood);
+        let mine: Vec<u8> = [measured, wall, count as f64, cost].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let (step, time) = (self.solver.steps(), self.solver.time());
+        let reply = match self.ex.comm().gather(mine)? {
+            Some(parts) => {
+                let rows: Vec<[f64; 4]> = parts
+                    .iter()
+                    .map(|p| {
+                        let v: Vec<f64> =
+                            p.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+                        <[f64; 4]>::try_from(v).map_err(|_| RunError::Invariant("balancer: bad window message".into()))
+                    })
+                    .collect::<Result<_, _>>()?;
+                let measured: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+                let count: Vec<usize> = rows.iter().map(|r| r[2] as usize).collect();
+                let cost: Vec<f64> = rows.iter().map(|r| r[3]).collect();
+                let grid = self.ex.slices().clone();
+                let next = self.balancer.next_grid(&grid, &measured, &count, &cost);
+                let edge = self.ex.global().edge();
+                let after = next.as_ref().unwrap_or(&grid);
+                self.balancer.log_window(step, time, wall, measured, count, cost, after, edge, next.is_some());
+                encode_grid(next.as_ref())
+            }
+            None => Vec::new(),
+        };
+        let reply = self.ex.comm().broadcast(reply)?;
+        let dims = self.ex.slices().dims();
+        if let Some(grid) = decode_grid(&reply, dims)? {
+            let exchange = |source| SolverError::Exchange { step, source };
+            self.ex.resplit(&mut self.solver.sub, grid).map_err(exchange)?;
+            self.solver.relayout(&mut self.ex)?;
+        }
+        if let Some(t) = &self.trace {
+            t.exchange("rebalance", start, Instant::now());
+        }
+        Ok(())
     }
 
     /// The non-finite particle of a failed step, the same on every rank: the one with the
@@ -331,6 +419,35 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             Err(c) => c.into(),
         }
     }
+}
+
+/// A slice grid as rank 0 broadcasts it after a rebalance: nothing (the faces stay), or
+/// the x cuts and each column's y cuts as little-endian u64 lists, each led by its length.
+fn encode_grid<const D: usize>(grid: Option<&SliceGrid<D>>) -> Vec<u8> {
+    let Some(g) = grid else { return Vec::new() };
+    let mut words = vec![g.x_cuts().len() as u64];
+    words.extend(g.x_cuts().iter().map(|&c| c as u64));
+    for c in 0..g.columns() {
+        words.push(g.y_cuts(c).len() as u64);
+        words.extend(g.y_cuts(c).iter().map(|&y| y as u64));
+    }
+    words.iter().flat_map(|w| w.to_le_bytes()).collect()
+}
+
+fn decode_grid<const D: usize>(bytes: &[u8], dims: [usize; D]) -> Result<Option<SliceGrid<D>>, RunError> {
+    if bytes.is_empty() {
+        return Ok(None);
+    }
+    let bad = || RunError::Invariant("balancer: bad slice-grid message".into());
+    let mut words = bytes.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as usize);
+    let list = |words: &mut dyn Iterator<Item = usize>| -> Result<Vec<usize>, RunError> {
+        let n = words.next().ok_or_else(bad)?;
+        let v: Vec<usize> = words.take(n).collect();
+        if v.len() == n { Ok(v) } else { Err(bad()) }
+    };
+    let x = list(&mut words)?;
+    let y = (0..x.len().saturating_sub(1)).map(|_| list(&mut words)).collect::<Result<Vec<_>, _>>()?;
+    Ok(Some(SliceGrid::from_cuts(dims, x, y)?))
 }
 
 /// All owned particles of all ranks at rank 0, in id order (`None` on the other ranks).

@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand};
 use eisph::check;
 use eisph::driver::RunError;
 use eisph::run::{RunOptions, run};
-use eisph::scene::Scene;
+use eisph::scene::{Balance, Scene};
 use eisph_ranks::Split;
 use std::io::Write;
 use std::path::PathBuf;
@@ -56,6 +56,16 @@ enum Command {
         /// Fail unless the run has exactly this many ranks.
         #[arg(long)]
         expect_ranks: Option<usize>,
+        /// How the slice grid follows the load (overrides the scene's `[parallel] balance`).
+        #[arg(long, value_enum)]
+        balance: Option<Balance>,
+        /// Steps between rebalances (overrides `[parallel] rebalance_every`).
+        #[arg(long)]
+        rebalance_every: Option<u64>,
+        /// RANK:FACTOR — that rank's steps take FACTOR times their own time, by a spin
+        /// (benchmarks: a slower node, or a rank sharing its cores).
+        #[arg(long, value_parser = parse_slow_rank)]
+        slow_rank: Option<(usize, f64)>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -188,14 +198,43 @@ fn at_least_one(options: &[(&str, Option<usize>)]) -> Result<(), check::CheckErr
     }
 }
 
+/// `RANK:FACTOR` of `--slow-rank`, the factor at least 1.
+fn parse_slow_rank(s: &str) -> Result<(usize, f64), String> {
+    let (r, f) = s.split_once(':').ok_or_else(|| format!("`{s}`: expected RANK:FACTOR, e.g. 1:1.5"))?;
+    let rank = r.trim().parse::<usize>().map_err(|e| format!("rank `{r}`: {e}"))?;
+    let factor = f.trim().parse::<f64>().map_err(|e| format!("factor `{f}`: {e}"))?;
+    if !(factor.is_finite() && factor >= 1.0) {
+        return Err(format!("factor {factor}: must be a finite number ≥ 1"));
+    }
+    Ok((rank, factor))
+}
+
 fn execute(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run { scene, out, ranks, threads, end_time, steps, trace, pin, expect_ranks, quiet } => {
+        Command::Run {
+            scene,
+            out,
+            ranks,
+            threads,
+            end_time,
+            steps,
+            trace,
+            pin,
+            expect_ranks,
+            balance,
+            rebalance_every,
+            slow_rank,
+            quiet,
+        } => {
             let scene = Scene::load(&scene)?;
             positive("--end-time", end_time)?;
             at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
+            if rebalance_every == Some(0) {
+                return Err(check::CheckError::new("--rebalance-every", "must be at least 1 step").into());
+            }
             // The scene's [parallel] section fixes the split; --ranks alone takes the default one.
-            let split = scene.parallel.map(|p| Split { columns: p.columns, pieces: p.pieces_per_column });
+            let split =
+                scene.parallel.and_then(|p| p.columns.map(|columns| Split { columns, pieces: p.pieces_per_column }));
             if let (Some(s), Some(n)) = (split, ranks)
                 && s.ranks() != n
             {
@@ -220,6 +259,9 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 trace,
                 pin,
                 expect_ranks,
+                balance,
+                rebalance_every,
+                slow_rank,
             };
             let Some(summary) = run(&scene, &opts)? else { return Ok(()) };
             for w in check::warnings(&scene) {

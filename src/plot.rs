@@ -158,9 +158,15 @@ pub enum PlotError {
 /// Renders `fig` as a PNG image to `path`, replacing the file atomically. The directory
 /// must exist.
 pub fn write_png(path: &Path, fig: &Figure) -> Result<(), PlotError> {
+    write_panels(path, std::slice::from_ref(fig))
+}
+
+/// Renders `panels` one above the other (each [`WIDTH_PX`] × [`HEIGHT_PX`]) as one PNG
+/// image at `path`, replacing the file atomically.
+pub fn write_panels(path: &Path, panels: &[Figure]) -> Result<(), PlotError> {
     register_embedded_font()?;
     let temporary = temporary_path(path)?;
-    if let Err(message) = render(&temporary, fig) {
+    if let Err(message) = render(&temporary, panels) {
         // The backend saves whatever it holds when dropped; remove that partial file.
         let _ = fs::remove_file(&temporary);
         return Err(PlotError::Render { path: path.to_owned(), message });
@@ -188,19 +194,22 @@ fn temporary_path(path: &Path) -> Result<PathBuf, PlotError> {
 }
 
 /// Draws the figure into a PNG file at `path`; the error is plotters' message.
-fn render(path: &Path, fig: &Figure) -> Result<(), String> {
-    let x = Axis::new(fig.log_x, &fig.series, |p| p.0);
-    let y = Axis::new(fig.log_y, &fig.series, |p| p.1);
-    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+fn render(path: &Path, panels: &[Figure]) -> Result<(), String> {
+    let n = panels.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX * n)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let range = |axis: &Axis| axis.range.clone();
-    let drawn = match (x.scale, y.scale) {
-        (Scale::Linear, Scale::Linear) => draw(&root, fig, &x, &y, range(&x), range(&y)),
-        (Scale::Linear, Scale::Log) => draw(&root, fig, &x, &y, range(&x), range(&y).log_scale()),
-        (Scale::Log, Scale::Linear) => draw(&root, fig, &x, &y, range(&x).log_scale(), range(&y)),
-        (Scale::Log, Scale::Log) => draw(&root, fig, &x, &y, range(&x).log_scale(), range(&y).log_scale()),
-    };
-    drawn.map_err(|e| e.to_string())?;
+    for (area, fig) in root.split_evenly((n as usize, 1)).iter().zip(panels) {
+        let x = Axis::new(fig.log_x, &fig.series, |p| p.0);
+        let y = Axis::new(fig.log_y, &fig.series, |p| p.1);
+        let range = |axis: &Axis| axis.range.clone();
+        let drawn = match (x.scale, y.scale) {
+            (Scale::Linear, Scale::Linear) => draw(area, fig, &x, &y, range(&x), range(&y)),
+            (Scale::Linear, Scale::Log) => draw(area, fig, &x, &y, range(&x), range(&y).log_scale()),
+            (Scale::Log, Scale::Linear) => draw(area, fig, &x, &y, range(&x).log_scale(), range(&y)),
+            (Scale::Log, Scale::Log) => draw(area, fig, &x, &y, range(&x).log_scale(), range(&y).log_scale()),
+        };
+        drawn.map_err(|e| e.to_string())?;
+    }
     root.present().map_err(|e| e.to_string())
 }
 

@@ -8,11 +8,12 @@
 //! outputs are observers of the driver's loop: [`Snapshots`], [`GaugeSampler`],
 //! [`Progress`] and the containment check ([`ContainmentCheck`]).
 
+use crate::balance::BalanceReport;
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::gauges::{Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotWriter, write_atomic};
-use crate::scene::{OnFailure, Scene};
+use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
 use eisph_physics::{Kind, Solver, StepStats};
 use eisph_ranks::Split;
@@ -44,6 +45,11 @@ pub struct RunOptions {
     pub pin: bool,
     /// Fail unless the run has exactly this many ranks (guards against an MPI mismatch).
     pub expect_ranks: Option<usize>,
+    /// Override the scene's `[parallel] balance` and `rebalance_every`.
+    pub balance: Option<Balance>,
+    pub rebalance_every: Option<u64>,
+    /// (rank, factor): that rank's steps take `factor` times their time (benchmarks).
+    pub slow_rank: Option<(usize, f64)>,
 }
 
 impl RunOptions {
@@ -55,6 +61,9 @@ impl RunOptions {
             pin: self.pin,
             trace: self.trace.is_some(),
             expect_ranks: self.expect_ranks,
+            balance: self.balance,
+            rebalance_every: self.rebalance_every,
+            slow_rank: self.slow_rank,
         }
     }
 }
@@ -73,6 +82,8 @@ pub struct Parallel {
     pub bytes_per_step: f64,
     /// Share of the stage exchanges' time hidden behind interior tasks (with `--trace`).
     pub overlap: Option<Overlap>,
+    /// The load balancer's policy, moves and the imbalance of the measured times.
+    pub balance: BalanceReport,
 }
 
 /// What `summary.json` holds.
@@ -403,6 +414,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     if let (Some(path), Some(events)) = (&opts.trace, &events) {
         write_chrome_trace(path, events).map_err(|source| OutputError::Io { path: path.clone(), source })?;
     }
+    run.balancer.write(&opts.out, D)?;
     let gauges = gauges.gauges;
     if !gauges.is_empty() {
         gauges.write_plots(&opts.out)?;
@@ -439,6 +451,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
             messages_per_step: totals[0] / steps,
             bytes_per_step: totals[1] / steps,
             overlap: events.as_deref().map(overlap),
+            balance: run.balancer.report(),
         },
         options: scene.clone(),
     };

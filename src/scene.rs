@@ -85,17 +85,51 @@ pub struct Checks {
 }
 
 /// How to cut the plan over ranks (DESIGN §4): `columns` in x, then `pieces_per_column` in y
-/// (3-D only).
+/// (3-D only; without `columns`, the split follows the number of ranks), and how the cut
+/// follows the load (DESIGN §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParallelSection {
-    pub columns: usize,
+    pub columns: Option<usize>,
     #[serde(default = "one")]
     pub pieces_per_column: usize,
+    #[serde(default)]
+    pub balance: Balance,
+    /// Steps between rebalances, and the window the measured times are averaged over.
+    #[serde(default = "default_rebalance_every")]
+    pub rebalance_every: u64,
+}
+
+impl Default for ParallelSection {
+    fn default() -> Self {
+        Self { columns: None, pieces_per_column: 1, balance: Balance::None, rebalance_every: default_rebalance_every() }
+    }
 }
 
 fn one() -> usize {
     1
+}
+
+fn default_rebalance_every() -> u64 {
+    50
+}
+
+/// What moves the faces of the slice grid between steps (DESIGN §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum Balance {
+    /// The initial cut stays.
+    #[default]
+    None,
+    /// Equal owned particles per subdomain.
+    ParticleCount,
+    /// Equal measured busy time per step (the step's time less the time spent waiting
+    /// for other ranks), averaged over the window.
+    MeasuredTime,
+    /// Equal modelled cost (per particle by kind and neighbour count): no clocks, so the
+    /// faces move the same way on every run.
+    CostModel,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -523,8 +557,11 @@ impl Scene {
             check_box(&format!("wall[{i}]"), &w.min_m, &w.max_m, d)?;
         }
         if let Some(par) = &self.parallel {
-            if par.columns == 0 {
+            if par.columns == Some(0) {
                 return Err(invalid("parallel.columns", "must be at least 1"));
+            }
+            if par.rebalance_every == 0 {
+                return Err(invalid("parallel.rebalance_every", "must be at least 1 step"));
             }
             if par.pieces_per_column == 0 || (d == 2 && par.pieces_per_column != 1) {
                 return Err(invalid(

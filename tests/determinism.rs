@@ -8,11 +8,25 @@ mod common;
 
 use common::{State, final_state};
 use eisph::run::{RunOptions, run};
-use eisph::scene::Scene;
+use eisph::scene::{Balance, Scene};
 use eisph_ranks::Split;
 
 fn run_case(scene: &Scene, name: &str, ranks: usize, split: Option<Split>, threads: usize) -> State {
-    let out = std::env::temp_dir().join(format!("eisph-det-{}-{name}-{}", std::process::id(), ranks * 10 + threads));
+    run_balanced(scene, name, ranks, split, threads, None).0
+}
+
+/// The final state of a 200-step run, and how often its faces moved (`balance`: every 20
+/// steps by that policy).
+fn run_balanced(
+    scene: &Scene,
+    name: &str,
+    ranks: usize,
+    split: Option<Split>,
+    threads: usize,
+    balance: Option<Balance>,
+) -> (State, usize) {
+    let tag = format!("{}-{name}-{}-{balance:?}", std::process::id(), ranks * 10 + threads);
+    let out = std::env::temp_dir().join(format!("eisph-det-{tag}"));
     let _ = std::fs::remove_dir_all(&out);
     let opts = RunOptions {
         out: out.clone(),
@@ -20,6 +34,10 @@ fn run_case(scene: &Scene, name: &str, ranks: usize, split: Option<Split>, threa
         ranks: Some(ranks),
         split,
         threads: Some(threads),
+        balance,
+        rebalance_every: balance.map(|_| 20),
+        // measured times must move the faces even on a coarse grid: rank 0 takes twice its time
+        slow_rank: (balance == Some(Balance::MeasuredTime)).then_some((0, 2.0)),
         ..RunOptions::default()
     };
     let summary = run(scene, &opts).expect("run").expect("rank 0 summary");
@@ -32,7 +50,7 @@ fn run_case(scene: &Scene, name: &str, ranks: usize, split: Option<Split>, threa
     );
     let state = final_state(&out);
     std::fs::remove_dir_all(&out).ok();
-    state
+    (state, summary.parallel.balance.moves)
 }
 
 fn assert_identical(reference: &State, other: &State, what: &str) {
@@ -91,4 +109,32 @@ fn reference_solvers_are_bitwise_identical_for_any_ranks_and_threads() {
         );
         contract(&format!("2d-{solver}"), scene, &[(1, None, 2), (3, None, 1)]);
     }
+}
+
+/// Runs whose faces move every 20 steps (by the modelled cost, and by the measured time —
+/// with rank 0 slowed twofold, so that the faces move on these coarse grids — which
+/// differs from run to run) end in the same state as 1 rank × 1 thread: a rebalance
+/// changes who computes a particle, never what. Each run must have moved its faces.
+fn rebalanced_contract(name: &str, scene: Scene, ranks: usize, split: Option<Split>) {
+    let reference = run_case(&scene, name, 1, None, 1);
+    for balance in [Balance::CostModel, Balance::MeasuredTime] {
+        let (state, moves) = run_balanced(&scene, name, ranks, split, 1, Some(balance));
+        let what = format!("{name}: {ranks} ranks, split {split:?}, balance {balance:?} ({moves} moves)");
+        assert!(moves > 0, "{what}: the faces never moved, so nothing was tested");
+        assert_identical(&reference, &state, &what);
+        println!("{what}: bitwise identical");
+    }
+}
+
+#[test]
+fn rebalanced_2d_runs_are_bitwise_identical_to_one_rank() {
+    let scene = common::case_with("dam_break_2d", &[("simulation.output_interval_s", "1.0")]);
+    rebalanced_contract("2d-balanced", scene, 3, None);
+}
+
+#[test]
+fn rebalanced_3d_runs_are_bitwise_identical_to_one_rank() {
+    let scene =
+        common::case_with("dam_break_3d", &[("simulation.dx_m", "0.0146"), ("simulation.output_interval_s", "1.0")]);
+    rebalanced_contract("3d-balanced", scene, 4, Some(Split { columns: 2, pieces: 2 }));
 }

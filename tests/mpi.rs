@@ -121,12 +121,17 @@ fn stress_under_mpi_finds_the_limits_of_one_rank() {
 }
 
 fn mpirun(np: usize, scene: &Path, out: &Path) -> serde_json::Value {
+    mpirun_with(np, scene, out, &[])
+}
+
+fn mpirun_with(np: usize, scene: &Path, out: &Path, extra: &[&str]) -> serde_json::Value {
     let _ = std::fs::remove_dir_all(out);
     let status = Command::new("mpirun")
         .args(["--allow-run-as-root", "--oversubscribe", "--bind-to", "none", "-np", &np.to_string()])
         .arg(env!("CARGO_BIN_EXE_eisph"))
         .args(["run", scene.to_str().unwrap(), "--steps", "200", "--threads", "1", "--quiet"])
         .args(["--expect-ranks", &np.to_string(), "--out", out.to_str().unwrap()])
+        .args(extra)
         .status()
         .expect("mpirun (scripts/test installs openmpi-bin)");
     assert!(status.success(), "mpirun -np {np} {} failed", scene.display());
@@ -172,4 +177,55 @@ fn dam_break_2d_under_mpi() {
 #[test]
 fn dam_break_3d_under_mpi() {
     contract("dam_break_3d", &["dx_m=0.0146", "output_interval_s=1.0"]);
+}
+
+/// Faces that move every 20 steps under MPI (by the modelled cost; by the measured time
+/// with rank 0 slowed twofold) leave the particles as one in-process rank has them; the
+/// modelled cost moves the faces exactly as it does on two in-process ranks.
+#[test]
+fn rebalanced_dam_break_2d_under_mpi() {
+    let scene_file = scene_file("dam_break_2d", &["output_interval_s=1.0"]);
+    let scene_path = &scene_file.0;
+    let scene = eisph::scene::Scene::load(scene_path).unwrap();
+    let base = std::env::temp_dir().join(format!("eisph-mpi-{}-balanced", std::process::id()));
+    let in_process = |ranks: usize, balance: Option<eisph::scene::Balance>| {
+        let out = base.join(format!("in-process-{ranks}"));
+        let opts = eisph::run::RunOptions {
+            out: out.clone(),
+            max_steps: Some(200),
+            threads: Some(1),
+            ranks: Some(ranks),
+            balance,
+            rebalance_every: Some(20),
+            ..Default::default()
+        };
+        eisph::run::run(&scene, &opts).unwrap();
+        out
+    };
+    let reference = common::final_state(&in_process(1, None));
+    let local_faces =
+        std::fs::read_to_string(in_process(2, Some(eisph::scene::Balance::CostModel)).join("balance.csv"));
+    let faces = |csv: &str| csv.lines().map(|l| l.split(',').nth(6).unwrap_or("").to_string()).collect::<Vec<_>>();
+    for extra in [
+        &["--balance", "cost_model", "--rebalance-every", "20"][..],
+        &["--balance", "measured_time", "--rebalance-every", "20", "--slow-rank", "0:2"][..],
+    ] {
+        let out = base.join(format!("np2-{}", extra[1]));
+        let s = mpirun_with(2, scene_path, &out, extra);
+        assert_eq!(s["parallel"]["backend"], "mpi");
+        let moves = s["parallel"]["balance"]["moves"].as_u64().unwrap();
+        assert!(moves > 0, "{extra:?}: the faces never moved");
+        let state = common::final_state(&out);
+        assert_eq!(reference.id, state.id);
+        for ((name, a), (_, b)) in reference.bits.iter().zip(&state.bits) {
+            let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+            assert_eq!(differing, 0, "{extra:?}: {differing} values of `{name}` differ from one in-process rank");
+        }
+        if extra[1] == "cost_model" {
+            let mpi_faces = std::fs::read_to_string(out.join("balance.csv")).unwrap();
+            assert_eq!(faces(&mpi_faces), faces(local_faces.as_ref().unwrap()), "cost-model faces differ by backend");
+        }
+        println!("mpirun -np 2 {extra:?}: {moves} moves, bitwise identical to one in-process rank");
+    }
+    std::fs::remove_dir_all(&base).ok();
 }

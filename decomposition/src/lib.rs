@@ -13,6 +13,8 @@
 use std::ops::Range;
 use thiserror::Error;
 
+pub mod balance;
+
 #[derive(Debug, Error, PartialEq)]
 pub enum DecompositionError {
     #[error("cannot cut {cells} cells along {axis} into {pieces} pieces of at least one cell")]

@@ -358,6 +358,18 @@ impl<const D: usize> Solver<D> {
         Ok(())
     }
 
+    /// Rebuilds halo, lists and (WCSPH) dummy states after the subdomain's box changed
+    /// between steps (a rebalance moved its faces and the particles it now owns arrived):
+    /// what the end of the last step did, on the new box, so the next step is the same as
+    /// without the move.
+    pub fn relayout(&mut self, ex: &mut dyn Exchange<D>) -> Result<(), SolverError> {
+        self.neighbours(ex)?;
+        if let Some(w) = self.params.wcsph() {
+            self.wcsph_dummies(ex, &w)?;
+        }
+        Ok(())
+    }
+
     /// ⟨ρ⟩ of the owned particles at their current positions, for output and probes (the
     /// step computes it again with the predictor; nothing is exchanged).
     pub fn refresh_density(&mut self) {

@@ -23,6 +23,8 @@ use eisph_runtime::{Comm, CommError, Tag};
 /// [`eisph_physics::exchange::FIELDS`]).
 const MIGRATE: Tag = 1;
 const HALO: Tag = 2;
+/// Particles handed over when the faces of the slice grid move ([`Decomposed::resplit`]).
+const RESPLIT: Tag = 9;
 
 /// The exchange error of a communication failure.
 fn comm_error(e: CommError) -> ExchangeError {
@@ -79,6 +81,19 @@ pub fn work_weight(kind: Kind, fill: f64) -> f64 {
         Kind::Wall => 0.28 + LISTS * fill,
         Kind::Dummy => 0.01,
     }
+}
+
+/// The modelled work of a subdomain's step (balance policy `cost_model`): [`work_weight`]
+/// of each owned particle, its list part in proportion to the neighbours it has over
+/// `full` (the neighbours of a particle in the bulk). It depends on positions only, not on
+/// clocks, so it is the same on every run, backend and thread count.
+pub fn modelled_cost<const D: usize>(sub: &Subdomain<D>, full: f64) -> f64 {
+    let kind = &sub.particles.kind;
+    sub.blocks()
+        .iter()
+        .flat_map(|b| b.range().map(move |i| (i, b.of(i - b.range().start).len())))
+        .map(|(i, n)| work_weight(kind[i], n as f64 / full.max(1.0)))
+        .sum()
 }
 
 /// The slice grid of `split` over the global cell grid, balanced by [`estimated_work`].
@@ -182,6 +197,49 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
 
     pub fn slices(&self) -> &SliceGrid<D> {
         &self.slices
+    }
+
+    /// The global cell grid the slice grid cuts.
+    pub fn global(&self) -> &CellGrid<D> {
+        &self.global
+    }
+
+    /// Moves to the slice grid `slices`: every owned particle whose cell another rank now
+    /// owns goes to it (any rank, not only a neighbour: a rebalance may change who the
+    /// neighbours are, so every pair of ranks exchanges one message, empty if nothing
+    /// moves), and `sub` takes the new owned box as its layout. The halo is dropped; the
+    /// next [`Exchange::redistribute`] sorts the owned particles and rebuilds it.
+    pub fn resplit(&mut self, sub: &mut Subdomain<D>, slices: SliceGrid<D>) -> Result<(), ExchangeError> {
+        let rank = self.comm.rank();
+        let size = self.comm.size();
+        let global = &self.global;
+        let ps = &sub.particles;
+        let dest: Vec<usize> = (0..sub.n_owned()).map(|i| slices.owner(global.local_coords(ps.pos[i]))).collect();
+        // leavers by destination rank (index `size` would be this rank: none go there)
+        let leavers = sub.take_leavers(size, |i| (dest[i] != rank).then_some(dest[i]));
+        let outgoing = (0..size)
+            .filter(|&r| r != rank)
+            .map(|r| {
+                let p = &leavers[r];
+                let mut bytes = Vec::with_capacity(p.len() * Particles::<D>::PACKED_SIZE);
+                p.pack(&(0..p.len() as u32).collect::<Vec<_>>(), &mut bytes);
+                (r, RESPLIT, bytes)
+            })
+            .collect();
+        let expected: Vec<(usize, Tag)> = (0..size).filter(|&r| r != rank).map(|r| (r, RESPLIT)).collect();
+        let got = self.comm.exchange(outgoing, &expected).map_err(comm_error)?;
+        let mut arrivals = Particles::default();
+        for bytes in &got {
+            arrivals.unpack_append(bytes).map_err(bad("rebalance"))?;
+        }
+        sub.append_owned(&arrivals);
+        self.plan = slices.plan(rank);
+        self.slices = slices;
+        let (grid, border) = layout(&self.global, &self.plan);
+        sub.set_layout(grid, border);
+        self.send.clear();
+        self.recv.clear();
+        Ok(())
     }
 
     fn expected(&self, tag: Tag) -> Vec<(usize, Tag)> {

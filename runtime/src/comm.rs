@@ -27,11 +27,34 @@ pub enum CommError {
     Other { rank: usize, message: String },
 }
 
-/// Messages and bytes sent, counted since the last [`Comm::take_stats`].
+/// Messages and bytes sent, and the time spent blocked receiving, counted since the last
+/// [`Comm::take_stats`]. The blocked time is what a rank waited for others (a neighbour's
+/// halo, a collective's slowest rank): the load balancer subtracts it from the step's time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CommStats {
     pub messages: u64,
     pub bytes: u64,
+    /// Nanoseconds blocked in receives and completions.
+    pub wait_ns: u64,
+}
+
+impl CommStats {
+    /// Adds `other`'s counts to these.
+    pub fn add(&mut self, other: CommStats) {
+        self.messages += other.messages;
+        self.bytes += other.bytes;
+        self.wait_ns += other.wait_ns;
+    }
+
+    /// The blocked time [s].
+    pub fn wait_seconds(&self) -> f64 {
+        self.wait_ns as f64 * 1e-9
+    }
+}
+
+/// Nanoseconds since `start`, for [`CommStats::wait_ns`].
+pub(crate) fn ns_since(start: std::time::Instant) -> u64 {
+    u64::try_from(start.elapsed().as_nanos()).unwrap_or(u64::MAX)
 }
 
 /// A message to send: destination rank, tag, payload.

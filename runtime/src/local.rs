@@ -1,6 +1,6 @@
 //! In-process ranks: each rank is a thread, each ordered pair of ranks a channel.
 
-use crate::comm::{Comm, CommError, CommStats, Outgoing, Tag};
+use crate::comm::{Comm, CommError, CommStats, Outgoing, Tag, ns_since};
 use crossbeam_channel::{Receiver, Sender, unbounded};
 
 struct Packet {
@@ -51,7 +51,10 @@ impl LocalComm {
     }
 
     fn recv(&mut self, from: usize, tag: Tag) -> Result<Vec<u8>, CommError> {
-        let p = self.from[from].recv().map_err(|_| CommError::Disconnected { rank: self.rank, peer: from })?;
+        let start = std::time::Instant::now();
+        let p = self.from[from].recv().map_err(|_| CommError::Disconnected { rank: self.rank, peer: from });
+        self.stats.wait_ns += ns_since(start);
+        let p = p?;
         if p.tag != tag {
             return Err(CommError::Protocol { rank: self.rank, from, expected: tag, got: p.tag });
         }

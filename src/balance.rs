@@ -1,0 +1,300 @@
+//! The load balancer of a run (DESIGN §6): every `rebalance_every` steps the ranks report
+//! a time per step of the last window, rank 0 moves the faces of the slice grid to even
+//! them out ([`GridBalancer`], the quasi-Newton face iteration), and the particles whose
+//! cells changed hands migrate.
+//!
+//! What a rank's time is depends on the policy ([`Balance`]): its owned particles, its
+//! modelled cost, or its measured busy time — the wall time of its steps on the thread
+//! that drives them, less the time that thread was blocked receiving (waiting for a
+//! neighbour's halo or a collective's slowest rank). That is the rank's critical path as
+//! if the others were never late, communication it does itself (packing, posting,
+//! migration) included. Busy thread-time summed over the workers would miss the serial
+//! parts (sorting, packing) and count a worker's share twice when it waits at a join; the
+//! critical path is what a step costs, and what the faces must equalise.
+//!
+//! Whatever the policy, the measured times are reported (`balance.csv`, the imbalance in
+//! `summary.json`), so policies can be compared on what matters.
+
+use crate::driver::RunError;
+use crate::output::{OutputError, write_atomic};
+use crate::plot::{Figure, Series, write_panels};
+use crate::scene::Balance;
+use eisph_decomposition::SliceGrid;
+use eisph_decomposition::balance::{GridBalancer, Limits, imbalance};
+use serde::Serialize;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// One rebalance window, as `balance.csv` writes it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Window {
+    /// The step and simulated time at the window's end.
+    pub step: u64,
+    pub time: f64,
+    /// Mean wall time per step over the window, on rank 0 [s].
+    pub step_seconds: f64,
+    /// Particles of all ranks.
+    pub particles: usize,
+    /// Per rank, over the window: measured busy time per step [s], owned particles at its
+    /// end, modelled cost.
+    pub measured: Vec<f64>,
+    pub count: Vec<usize>,
+    pub cost: Vec<f64>,
+    /// Max/mean − 1 of the measured times.
+    pub imbalance: f64,
+    /// Whether the faces moved after this window.
+    pub moved: bool,
+    /// The faces in force after the window [m]: column x-faces, and each column's y-faces
+    /// (3-D).
+    pub x_faces: Vec<f64>,
+    pub y_faces: Vec<Vec<f64>>,
+    /// Each rank's share of the plan after the window: width in x [m] (2-D) or area in
+    /// x–y [m²] (3-D).
+    pub extent: Vec<f64>,
+}
+
+/// Imbalance over a run's windows.
+#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+pub struct ImbalanceSummary {
+    pub windows: usize,
+    /// Mean and worst of max/mean − 1 of the measured busy times per window.
+    pub mean: f64,
+    pub worst: f64,
+}
+
+/// A rank's side of the balancer: the window's measurements, and on rank 0 the face
+/// iteration and the log.
+pub struct Balancer {
+    pub policy: Balance,
+    pub every: u64,
+    /// This rank's slow-down factor (benchmarks: a stand-in for a slower node).
+    slow: f64,
+    busy: f64,
+    wall: f64,
+    steps: u64,
+    faces: Option<GridBalancer>,
+    pub log: Vec<Window>,
+}
+
+impl Balancer {
+    pub fn new(policy: Balance, every: u64, columns: usize, root: bool, slow: f64) -> Self {
+        Self {
+            policy,
+            every: every.max(1),
+            slow: slow.max(1.0),
+            busy: 0.0,
+            wall: 0.0,
+            steps: 0,
+            faces: root.then(|| GridBalancer::new(columns)),
+            log: Vec::new(),
+        }
+    }
+
+    /// Records a step that took `wall` seconds of which `waited` blocked in receives; a
+    /// slowed rank first spins (factor − 1) × its busy time, so its work takes longer in
+    /// proportion to itself.
+    pub fn record(&mut self, started: Instant, waited: f64) {
+        let busy = (started.elapsed().as_secs_f64() - waited).max(0.0);
+        if self.slow > 1.0 {
+            spin(Duration::from_secs_f64(busy * (self.slow - 1.0)));
+        }
+        let wall = started.elapsed().as_secs_f64();
+        self.busy += (wall - waited).max(0.0);
+        self.wall += wall;
+        self.steps += 1;
+    }
+
+    /// Whether the window ends after step `steps`.
+    pub fn due(&self, steps: u64) -> bool {
+        steps > 0 && steps % self.every == 0
+    }
+
+    /// This rank's figures of the window that ends, for the gather: measured busy time
+    /// per step, mean wall time per step; the window restarts.
+    pub fn take_window(&mut self) -> (f64, f64) {
+        let n = self.steps.max(1) as f64;
+        let out = (self.busy / n, self.wall / n);
+        (self.busy, self.wall, self.steps) = (0.0, 0.0, 0);
+        out
+    }
+
+    /// On rank 0: the slice grid after a window with these per-rank figures (`None`: the
+    /// faces stay, by policy or because they did not move).
+    pub fn next_grid<const D: usize>(
+        &mut self,
+        grid: &SliceGrid<D>,
+        measured: &[f64],
+        count: &[usize],
+        cost: &[f64],
+    ) -> Option<SliceGrid<D>> {
+        let signal: Vec<f64> = match self.policy {
+            Balance::None => return None,
+            Balance::ParticleCount => count.iter().map(|&n| n as f64).collect(),
+            Balance::MeasuredTime => measured.to_vec(),
+            Balance::CostModel => cost.to_vec(),
+        };
+        let faces = self.faces.as_mut()?;
+        let next = faces.rebalance(grid, &signal, &limits(grid));
+        (next != *grid).then_some(next)
+    }
+
+    /// Mean and worst imbalance of the measured times over the logged windows.
+    pub fn summary(&self) -> ImbalanceSummary {
+        let n = self.log.len();
+        if n == 0 {
+            return ImbalanceSummary::default();
+        }
+        ImbalanceSummary {
+            windows: n,
+            mean: self.log.iter().map(|w| w.imbalance).sum::<f64>() / n as f64,
+            worst: self.log.iter().map(|w| w.imbalance).fold(0.0, f64::max),
+        }
+    }
+
+    /// Logs a window (rank 0).
+    #[allow(clippy::too_many_arguments)]
+    pub fn log_window<const D: usize>(
+        &mut self,
+        step: u64,
+        time: f64,
+        step_seconds: f64,
+        measured: Vec<f64>,
+        count: Vec<usize>,
+        cost: Vec<f64>,
+        grid: &SliceGrid<D>,
+        edge: f64,
+        moved: bool,
+    ) {
+        let x_faces = grid.x_cuts().iter().map(|&c| c as f64 * edge).collect();
+        let y_faces = if D == 3 {
+            (0..grid.columns()).map(|c| grid.y_cuts(c).iter().map(|&y| y as f64 * edge).collect()).collect()
+        } else {
+            Vec::new()
+        };
+        let extent = (0..grid.len())
+            .map(|s| {
+                let b = grid.owned(s);
+                let w = (b.hi[0] - b.lo[0]) as f64 * edge;
+                if D == 3 { w * (b.hi[1] - b.lo[1]) as f64 * edge } else { w }
+            })
+            .collect();
+        self.log.push(Window {
+            step,
+            time,
+            step_seconds,
+            particles: count.iter().sum(),
+            imbalance: imbalance(&measured),
+            measured,
+            count,
+            cost,
+            moved,
+            x_faces,
+            y_faces,
+            extent,
+        });
+    }
+}
+
+/// How far faces may move in one rebalance: at most a quarter of the mean piece along the
+/// axis (at least two cells), never leaving a piece narrower than the one-cell halo.
+fn limits<const D: usize>(grid: &SliceGrid<D>) -> Limits {
+    let dims = grid.dims();
+    let per_column = dims[0] / grid.columns().max(1);
+    let per_piece = if D == 3 {
+        (0..grid.columns()).map(|c| dims[1] / (grid.y_cuts(c).len() - 1).max(1)).min().unwrap_or(dims[1])
+    } else {
+        per_column
+    };
+    Limits { min_width: 1, max_move: (per_column.min(per_piece) / 4).max(2), damping: 0.7 }
+}
+
+/// Busy-waits for `d` (a slowed rank's extra work: it must occupy the core, not sleep).
+fn spin(d: Duration) {
+    let until = Instant::now() + d;
+    while Instant::now() < until {
+        std::hint::spin_loop();
+    }
+}
+
+/// `balance.csv`: one row per window; faces, measured times, counts, costs and extents as
+/// `;`-separated lists (the number of ranks varies between runs, not within one).
+pub fn csv(log: &[Window]) -> String {
+    let list = |v: &mut dyn Iterator<Item = String>| v.collect::<Vec<_>>().join(";");
+    let mut out = String::from(
+        "step,time_s,step_seconds,particles,imbalance,moved,x_faces_m,y_faces_m,measured_s,count,cost,extent\n",
+    );
+    for w in log {
+        let y = w.y_faces.iter().map(|c| list(&mut c.iter().map(|v| format!("{v:.6}")))).collect::<Vec<_>>().join("|");
+        out.push_str(&format!(
+            "{},{:.6},{:.6e},{},{:.5},{},{},{},{},{},{},{}\n",
+            w.step,
+            w.time,
+            w.step_seconds,
+            w.particles,
+            w.imbalance,
+            u8::from(w.moved),
+            list(&mut w.x_faces.iter().map(|v| format!("{v:.6}"))),
+            y,
+            list(&mut w.measured.iter().map(|v| format!("{v:.6e}"))),
+            list(&mut w.count.iter().map(|v| v.to_string())),
+            list(&mut w.cost.iter().map(|v| format!("{v:.1}"))),
+            list(&mut w.extent.iter().map(|v| format!("{v:.6}"))),
+        ));
+    }
+    out
+}
+
+/// What `summary.json` says of the balancer.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct BalanceReport {
+    pub policy: Balance,
+    pub rebalance_every: u64,
+    /// Windows after which the faces moved.
+    pub moves: usize,
+    /// Of the measured busy times per window (also under `none`, to compare policies).
+    pub imbalance: ImbalanceSummary,
+}
+
+impl Balancer {
+    pub fn report(&self) -> BalanceReport {
+        BalanceReport {
+            policy: self.policy,
+            rebalance_every: self.every,
+            moves: self.log.iter().filter(|w| w.moved).count(),
+            imbalance: self.summary(),
+        }
+    }
+
+    /// `balance.csv` and `plots/balance.png` in `out` (rank 0; nothing without windows):
+    /// (a) time per step and particles against step, (b) each rank's share of the plan.
+    pub fn write(&self, out: &Path, dim: usize) -> Result<(), RunError> {
+        if self.log.is_empty() {
+            return Ok(());
+        }
+        write_atomic(&out.join("balance.csv"), csv(&self.log).as_bytes())?;
+        let dir = out.join("plots");
+        std::fs::create_dir_all(&dir).map_err(|source| OutputError::Io { path: dir.clone(), source })?;
+        let steps = |f: &dyn Fn(&Window) -> f64| self.log.iter().map(|w| (w.step as f64, f(w))).collect::<Vec<_>>();
+        let ranks = self.log[0].measured.len();
+        let mut time = Figure::new(
+            format!("(a) time per step, {:?} balance", self.policy).to_lowercase(),
+            "step",
+            "ms per step; particles / 10⁴",
+        )
+        .with_series(Series::line("wall time per step [ms]", steps(&|w| w.step_seconds * 1e3)))
+        .with_series(Series::line(
+            "slowest rank's busy time [ms]",
+            steps(&|w| w.measured.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3),
+        ))
+        .with_series(Series::line("particles / 10⁴", steps(&|w| w.particles as f64 * 1e-4)));
+        time.log_y = false;
+        let unit = if dim == 3 { "area in x–y [m²]" } else { "width in x [m]" };
+        let mut share = Figure::new("(b) each rank's share of the plan", "step", unit);
+        for r in 0..ranks {
+            share = share
+                .with_series(Series::line(format!("rank {r}"), steps(&|w| w.extent.get(r).copied().unwrap_or(0.0))));
+        }
+        write_panels(&dir.join("balance.png"), &[time, share])?;
+        Ok(())
+    }
+}
