@@ -35,8 +35,8 @@ pub struct Window {
     pub step_seconds: f64,
     /// Particles of all ranks.
     pub particles: usize,
-    /// Per rank, over the window: measured busy time per step [s], owned particles at its
-    /// end, modelled cost.
+    /// Per rank, over the window: measured busy time per step (median) [s], owned
+    /// particles at its end, modelled cost.
     pub measured: Vec<f64>,
     pub count: Vec<usize>,
     pub cost: Vec<f64>,
@@ -69,9 +69,9 @@ pub struct Balancer {
     pub every: u64,
     /// This rank's slow-down factor (benchmarks: a stand-in for a slower node).
     slow: f64,
-    busy: f64,
+    /// Busy time of each step of the window [s].
+    busy: Vec<f64>,
     wall: f64,
-    steps: u64,
     faces: Option<GridBalancer>,
     pub log: Vec<Window>,
 }
@@ -82,9 +82,8 @@ impl Balancer {
             policy,
             every: every.max(1),
             slow: slow.max(1.0),
-            busy: 0.0,
+            busy: Vec::new(),
             wall: 0.0,
-            steps: 0,
             faces: root.then(|| GridBalancer::new(columns)),
             log: Vec::new(),
         }
@@ -99,9 +98,8 @@ impl Balancer {
             spin(Duration::from_secs_f64(busy * (self.slow - 1.0)));
         }
         let wall = started.elapsed().as_secs_f64();
-        self.busy += (wall - waited).max(0.0);
+        self.busy.push((wall - waited).max(0.0));
         self.wall += wall;
-        self.steps += 1;
     }
 
     /// Whether the window ends after step `steps`.
@@ -109,13 +107,22 @@ impl Balancer {
         steps > 0 && steps % self.every == 0
     }
 
-    /// This rank's figures of the window that ends, for the gather: measured busy time
-    /// per step, mean wall time per step; the window restarts.
+    /// This rank's figures of the window that ends, for the gather: the median busy time
+    /// of its steps (a step the OS took the core from, or that a page fault or an output
+    /// gather stretched, does not move faces; a rank slower throughout does) and the mean
+    /// wall time per step; the window restarts.
     pub fn take_window(&mut self) -> (f64, f64) {
-        let n = self.steps.max(1) as f64;
-        let out = (self.busy / n, self.wall / n);
-        (self.busy, self.wall, self.steps) = (0.0, 0.0, 0);
-        out
+        let n = self.busy.len().max(1) as f64;
+        let wall = self.wall / n;
+        self.busy.sort_by(f64::total_cmp);
+        let median = match self.busy.len() {
+            0 => 0.0,
+            m if m % 2 == 1 => self.busy[m / 2],
+            m => 0.5 * (self.busy[m / 2 - 1] + self.busy[m / 2]),
+        };
+        self.busy.clear();
+        self.wall = 0.0;
+        (median, wall)
     }
 
     /// On rank 0: the slice grid after a window with these per-rank figures (`None`: the

@@ -125,7 +125,7 @@ pub enum Balance {
     /// Equal owned particles per subdomain.
     ParticleCount,
     /// Equal measured busy time per step (the step's time less the time spent waiting
-    /// for other ranks), averaged over the window.
+    /// for other ranks), the median over the window.
     MeasuredTime,
     /// Equal modelled cost (per particle by kind and neighbour count): no clocks, so the
     /// faces move the same way on every run.

@@ -12,7 +12,9 @@
 //! residual   f_j = T_{j−1} − T_j for the interior faces j = 1..n−1
 //! Jacobian   ∂f_j/∂c_{j−1} = −l_{j−1}, ∂f_j/∂c_j = r_{j−1} + l_j, ∂f_j/∂c_{j+1} = −r_j
 //! step       J Δ = −f (Thomas); c_j += clamp(damping Δ_j, ±max_move), rounded to a
-//!            face, then ordered with every piece at least min_width cells wide
+//!            face, then ordered with every piece at least min_width cells wide; taken
+//!            (or a half, a quarter of it) only if the model predicts max_k T_k falls
+//!            by 1 % of the mean
 //! ```
 //! [Sch70] Schubert, *Modification of a quasi-Newton method for nonlinear equations with a
 //! sparse Jacobian*, Math. Comp. 24 (1970): Broyden's update restricted to the nonzeros of
@@ -51,6 +53,10 @@ const SECANT_RELAXATION: f64 = 0.5;
 /// per cell, so that the Jacobian stays nonsingular and its faces take bounded steps.
 const MIN_COST_FRACTION: f64 = 1e-2;
 
+/// The least predicted gain in the slowest piece's time, as a fraction of the mean time,
+/// for which faces move (the balancer's dead band).
+const MIN_GAIN: f64 = 0.01;
+
 /// Quasi-Newton state of the faces of one axis segment (n pieces, n − 1 movable faces).
 #[derive(Clone, Debug, Default)]
 pub struct Faces {
@@ -86,9 +92,39 @@ impl Faces {
         }
         self.estimate(cuts, times);
         let step = self.newton_step(times);
-        let new = place(cuts, &step, limits, min_width);
+        let new = self.safeguarded(cuts, times, &step, limits, min_width);
         self.last = Some((cuts.to_vec(), times.to_vec()));
         new
+    }
+
+    /// The placed step, or a shorter one, that the model predicts lowers the slowest
+    /// piece's time by at least [`MIN_GAIN`] of the mean; else the cuts as they are. On a
+    /// coarse grid one cell layer can weigh more than the imbalance it would fix, and noisy
+    /// times would otherwise swap a layer back and forth between two pieces.
+    fn safeguarded(&self, cuts: &[usize], times: &[f64], step: &[f64], limits: &Limits, min_width: usize) -> Vec<usize> {
+        let n = times.len();
+        let slowest = |t: &[f64]| t.iter().fold(0.0_f64, |m, &x| m.max(x));
+        let now = slowest(times);
+        let margin = MIN_GAIN * times.iter().sum::<f64>() / n as f64;
+        for scale in [1.0, 0.5, 0.25] {
+            let scaled: Vec<f64> = step.iter().map(|d| d * scale).collect();
+            let new = place(cuts, &scaled, limits, min_width);
+            if new == cuts {
+                break;
+            }
+            let predicted: Vec<f64> = (0..n)
+                .map(|k| {
+                    let (l, r) = self.sensitivities[k];
+                    let dl = new[k] as f64 - cuts[k] as f64;
+                    let dr = new[k + 1] as f64 - cuts[k + 1] as f64;
+                    times[k] + r * dr - l * dl
+                })
+                .collect();
+            if slowest(&predicted) < now - margin {
+                return new;
+            }
+        }
+        cuts.to_vec()
     }
 
     /// (l_k, r_k) of every piece: from T/width without usable history, else secant-updated.
