@@ -4,13 +4,22 @@
 //! cells changed hands migrate.
 //!
 //! What a rank's time is depends on the policy ([`Balance`]): its owned particles, its
-//! modelled cost, or its measured busy time — the wall time of its steps on the thread
-//! that drives them, less the time that thread was blocked receiving (waiting for a
-//! neighbour's halo or a collective's slowest rank). That is the rank's critical path as
-//! if the others were never late, communication it does itself (packing, posting,
-//! migration) included. Busy thread-time summed over the workers would miss the serial
-//! parts (sorting, packing) and count a worker's share twice when it waits at a join; the
-//! critical path is what a step costs, and what the faces must equalise.
+//! modelled cost, or its measured busy time — busy thread-time, in CPU seconds:
+//!
+//! ```text
+//! T = Σ_workers ΔCPU / workers + (ΔCPU of the driving thread − its CPU in message waits)
+//! ```
+//!
+//! the time the rank's work needs on its own cores (stage tasks, neighbour lists and
+//! sorting on the workers; packing, posting, unpacking and migration on the driving
+//! thread, which is the communication it does itself), without the time it waits for a
+//! slower neighbour or a collective — an MPI receive polls, so its CPU is taken out, a
+//! channel sleeps. CPU clocks, not the step's wall time less its waits (the critical
+//! path), because on a shared or oversubscribed node the wall clock also counts the time
+//! the OS gave the core to another rank: measured that way on 2 cores the times of two
+//! ranks scattered by 10–20 % from window to window with the faces fixed, more than the
+//! imbalance to correct, and the balancer chased the noise. On dedicated cores the two
+//! agree up to the workers' idle time at the stage joins.
 //!
 //! Whatever the policy, the measured times are reported (`balance.csv`, the imbalance in
 //! `summary.json`), so policies can be compared on what matters.
@@ -21,9 +30,12 @@ use crate::plot::{Figure, Series, write_panels};
 use crate::scene::Balance;
 use eisph_decomposition::SliceGrid;
 use eisph_decomposition::balance::{GridBalancer, Limits, imbalance};
+use eisph_runtime::CommStats;
+use eisph_runtime::pool::{pool_cpu_seconds, thread_cpu_seconds};
+use rayon::ThreadPool;
 use serde::Serialize;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// One rebalance window, as `balance.csv` writes it.
 #[derive(Clone, Debug, Serialize)]
@@ -69,6 +81,10 @@ pub struct Balancer {
     pub every: u64,
     /// This rank's slow-down factor (benchmarks: a stand-in for a slower node).
     slow: f64,
+    /// Whether anything is measured (several ranks).
+    active: bool,
+    /// At the start of the current step: wall clock, this thread's and the workers' CPU.
+    mark: Option<(Instant, f64, f64)>,
     /// Busy time of each step of the window [s].
     busy: Vec<f64>,
     wall: f64,
@@ -77,11 +93,14 @@ pub struct Balancer {
 }
 
 impl Balancer {
-    pub fn new(policy: Balance, every: u64, columns: usize, root: bool, slow: f64) -> Self {
+    /// The balancer of one rank; `active` when the run has several.
+    pub fn new(policy: Balance, every: u64, columns: usize, root: bool, slow: f64, active: bool) -> Self {
         Self {
             policy,
             every: every.max(1),
             slow: slow.max(1.0),
+            active,
+            mark: None,
             busy: Vec::new(),
             wall: 0.0,
             faces: root.then(|| GridBalancer::new(columns)),
@@ -89,17 +108,28 @@ impl Balancer {
         }
     }
 
-    /// Records a step that took `wall` seconds of which `waited` blocked in receives; a
-    /// slowed rank first spins (factor − 1) × its busy time, so its work takes longer in
-    /// proportion to itself.
-    pub fn record(&mut self, started: Instant, waited: f64) {
-        let busy = (started.elapsed().as_secs_f64() - waited).max(0.0);
-        if self.slow > 1.0 {
-            spin(Duration::from_secs_f64(busy * (self.slow - 1.0)));
+    /// Marks the start of a step (on the driving thread).
+    pub fn begin(&mut self, pool: Option<&ThreadPool>) {
+        if self.active {
+            self.mark = Some((Instant::now(), thread_cpu_seconds(), pool.map_or(0.0, pool_cpu_seconds)));
         }
-        let wall = started.elapsed().as_secs_f64();
-        self.busy.push((wall - waited).max(0.0));
-        self.wall += wall;
+    }
+
+    /// Records the step begun at [`Self::begin`], with the communication it did: its busy
+    /// time (module doc). A slowed rank first spins (factor − 1) × that busy time on the
+    /// driving thread's CPU clock, so its work takes longer in proportion to itself.
+    pub fn record(&mut self, comm: CommStats, pool: Option<&ThreadPool>) {
+        let Some((started, main0, workers0)) = self.mark.take() else { return };
+        let threads = pool.map_or(1, |p| p.current_num_threads()).max(1) as f64;
+        let workers = (pool.map_or(0.0, pool_cpu_seconds) - workers0).max(0.0) / threads;
+        let main = |now: f64| (now - main0 - comm.wait_cpu_seconds()).max(0.0);
+        let mut busy = workers + main(thread_cpu_seconds());
+        if self.slow > 1.0 {
+            spin_cpu(busy * (self.slow - 1.0));
+            busy = workers + main(thread_cpu_seconds());
+        }
+        self.busy.push(busy);
+        self.wall += started.elapsed().as_secs_f64();
     }
 
     /// Whether the window ends after step `steps`.
@@ -215,10 +245,11 @@ fn limits<const D: usize>(grid: &SliceGrid<D>) -> Limits {
     Limits { min_width: 1, max_move: (per_column.min(per_piece) / 4).max(2), damping: 0.7 }
 }
 
-/// Busy-waits for `d` (a slowed rank's extra work: it must occupy the core, not sleep).
-fn spin(d: Duration) {
-    let until = Instant::now() + d;
-    while Instant::now() < until {
+/// Busy-waits until this thread has run `seconds` more CPU time (a slowed rank's extra
+/// work: it occupies the core, and takes longer when the core is shared).
+fn spin_cpu(seconds: f64) {
+    let until = thread_cpu_seconds() + seconds;
+    while thread_cpu_seconds() < until {
         std::hint::spin_loop();
     }
 }

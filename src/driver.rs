@@ -234,6 +234,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             split.columns,
             rank == 0,
             slow,
+            size > 1,
         );
         let full_neighbourhood = if D == 2 {
             std::f64::consts::PI * reach * reach
@@ -310,11 +311,12 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             t.set_step(self.solver.steps() + 1);
         }
         let started = Instant::now();
+        self.balancer.begin(self.solver.pool());
         let result = self.solver.step_with(&mut self.ex);
         let comm = self.ex.comm().take_stats();
         self.traffic.add(comm);
         if result.is_ok() {
-            self.balancer.record(started, comm.wait_seconds());
+            self.balancer.record(comm, self.solver.pool());
         }
         self.step_seconds += started.elapsed().as_secs_f64();
         let stats = match result {

@@ -54,6 +54,9 @@ fn bad_input_is_located_and_exits_2() {
         (good.replace("dx_m = 0.00365", "dx_m = 0.00365\ndx_typo = 1"), "dx_typo", 12),
         (good.replace("cfl = 0.05", "cfl = -0.05"), "time_step.cfl", 32),
         (good.replace("type = \"tank\"", "type = \"bucket\""), "bucket", 40),
+        // appended after the case's last line and a blank one
+        (format!("{good}\n[parallel]\nbalance = \"fastest\"\n"), "fastest", good.lines().count() + 3),
+        (format!("{good}\n[parallel]\nrebalance_every = 0\n"), "parallel.rebalance_every", good.lines().count() + 3),
     ];
     for (text, needle, line) in cases {
         let scene = bad_scene(&dir, &text);
@@ -79,6 +82,14 @@ fn bad_input_is_located_and_exits_2() {
     );
     let out = eisph(&["run", "cases/dam_break_2d.toml", "--end-time", "-1", "--out", dir.join("x").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    for bad in ["1", "1:0.5", "x:2"] {
+        let out =
+            eisph(&["run", "cases/dam_break_2d.toml", "--slow-rank", bad, "--out", dir.join("x").to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--slow-rank {bad}: {err}");
+        assert!(err.contains("--slow-rank"), "--slow-rank {bad}: {err}");
+    }
+    assert!(!dir.join("x").exists(), "nothing may be written for bad options");
 }
 
 #[test]

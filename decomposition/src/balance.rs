@@ -14,7 +14,8 @@
 //! step       J Δ = −f (Thomas); c_j += clamp(damping Δ_j, ±max_move), rounded to a
 //!            face, then ordered with every piece at least min_width cells wide; taken
 //!            (or a half, a quarter of it) only if the model predicts max_k T_k falls
-//!            by 1 % of the mean
+//!            by 1 % of the mean, and not back to the cuts last left while those
+//!            measured no better
 //! ```
 //! [Sch70] Schubert, *Modification of a quasi-Newton method for nonlinear equations with a
 //! sparse Jacobian*, Math. Comp. 24 (1970): Broyden's update restricted to the nonzeros of
@@ -64,6 +65,10 @@ pub struct Faces {
     sensitivities: Vec<(f64, f64)>,
     /// Cuts and times given at the last update, which the next secant compares against.
     last: Option<(Vec<usize>, Vec<f64>)>,
+    /// The cuts the faces last moved away from, and their slowest piece's time: the faces
+    /// do not go back to them while they measured no better than the present (a layer no
+    /// cut can split is not swapped back and forth). Kept while the faces stay.
+    left: Option<(Vec<usize>, f64)>,
 }
 
 impl Faces {
@@ -74,6 +79,7 @@ impl Faces {
     /// Forget the history (next update starts again from T/width).
     pub fn reset(&mut self) {
         self.last = None;
+        self.left = None;
     }
 
     /// New cuts (same length; first 0 and last = cells unchanged) from `cuts` and the
@@ -92,7 +98,17 @@ impl Faces {
         }
         self.estimate(cuts, times);
         let step = self.newton_step(times);
-        let new = self.safeguarded(cuts, times, &step, limits, min_width);
+        let mut new = self.safeguarded(cuts, times, &step, limits, min_width);
+        let slowest = |t: &[f64]| t.iter().fold(0.0_f64, |m, &x| m.max(x));
+        if let Some((c, t)) = &self.left
+            && *c == new
+            && *t >= slowest(times)
+        {
+            new = cuts.to_vec();
+        }
+        if new != cuts {
+            self.left = Some((cuts.to_vec(), slowest(times)));
+        }
         self.last = Some((cuts.to_vec(), times.to_vec()));
         new
     }
@@ -101,7 +117,14 @@ impl Faces {
     /// piece's time by at least [`MIN_GAIN`] of the mean; else the cuts as they are. On a
     /// coarse grid one cell layer can weigh more than the imbalance it would fix, and noisy
     /// times would otherwise swap a layer back and forth between two pieces.
-    fn safeguarded(&self, cuts: &[usize], times: &[f64], step: &[f64], limits: &Limits, min_width: usize) -> Vec<usize> {
+    fn safeguarded(
+        &self,
+        cuts: &[usize],
+        times: &[f64],
+        step: &[f64],
+        limits: &Limits,
+        min_width: usize,
+    ) -> Vec<usize> {
         let n = times.len();
         let slowest = |t: &[f64]| t.iter().fold(0.0_f64, |m, &x| m.max(x));
         let now = slowest(times);
@@ -132,7 +155,7 @@ impl Faces {
         let n = times.len();
         let floor = MIN_COST_FRACTION * times.iter().sum::<f64>() / (cuts[n] - cuts[0]) as f64;
         let per_cell = |k: usize| (times[k] / (cuts[k + 1] - cuts[k]) as f64).max(floor);
-        let Self { sensitivities, last } = self;
+        let Self { sensitivities, last, .. } = self;
         let history = last
             .as_ref()
             .filter(|(c, _)| c.len() == cuts.len() && c[0] == cuts[0] && c[n] == cuts[n] && sensitivities.len() == n);
@@ -402,6 +425,56 @@ mod tests {
     /// Three particles per cell, each twenty-one times as costly in the band 160..240:
     /// balancing the counts reaches equal counts and leaves the cost far out of balance
     /// (> 30 %); balancing the cost reaches ≤ 3 % (max_move 12, 20 rebalances).
+    /// On a coarse grid (a cell layer is 5 % of the work) noise of ±4 % in the measured
+    /// times is no reason to move: from a balanced start the faces never move, and from an
+    /// unbalanced one they reach the balanced cut and then stay (damping and rounding to
+    /// whole cells make a dead band of 0.7 cell).
+    #[test]
+    fn noise_on_a_coarse_grid_does_not_swap_layers() {
+        let noisy = |t: [f64; 2], round: usize| {
+            let e = if round % 2 == 0 { 0.04 } else { -0.04 };
+            vec![t[0] * (1.0 + e), t[1] * (1.0 - e)]
+        };
+        for start in [10, 6] {
+            let mut faces = Faces::new();
+            let mut cuts = vec![0, start, 20];
+            let mut moves_after_arrival = 0;
+            for round in 0..30 {
+                let times = noisy([cuts[1] as f64, (20 - cuts[1]) as f64], round);
+                let next = faces.update(&cuts, &times, &LIMITS);
+                if cuts[1] == 10 && next != cuts {
+                    moves_after_arrival += 1;
+                }
+                cuts = next;
+            }
+            eprintln!("start {start}: face at {} after 30 noisy rebalances", cuts[1]);
+            assert_eq!(cuts[1], 10, "start {start}");
+            assert_eq!(moves_after_arrival, 0, "start {start}: the balanced face moved on noise");
+        }
+    }
+
+    /// One heavy cell layer (10× the others) that no cut can split: the best cut leaves
+    /// 14 against 5. Without the safeguard the rounded Newton step jumps the layer back
+    /// and forth; with it the face settles at a cut and stays, the slowest piece no worse
+    /// than with the layer on the lighter side.
+    #[test]
+    fn an_unsplittable_layer_is_not_swapped_back_and_forth() {
+        let cost = |c: usize| if c == 4 { 10.0 } else { 1.0 };
+        let times = |cut: usize| vec![(0..cut).map(cost).sum::<f64>(), (cut..10).map(cost).sum::<f64>()];
+        let mut faces = Faces::new();
+        let mut cuts = vec![0, 2, 10];
+        let mut visited = Vec::new();
+        for _ in 0..30 {
+            cuts = faces.update(&cuts, &times(cuts[1]), &LIMITS);
+            visited.push(cuts[1]);
+        }
+        eprintln!("face positions: {visited:?}");
+        let late = &visited[10..];
+        assert!(late.iter().all(|&c| c == late[0]), "the face keeps moving: {late:?}");
+        let slowest = times(late[0]).iter().fold(0.0_f64, |m, &t| m.max(t));
+        assert!(slowest <= 15.0, "slowest piece {slowest} at cut {}", late[0]);
+    }
+
     #[test]
     fn balancing_counts_is_not_balancing_cost() {
         let count = |_: [usize; 2]| 3.0;

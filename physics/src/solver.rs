@@ -175,6 +175,11 @@ impl<const D: usize> Solver<D> {
         }
     }
 
+    /// The worker pool the stages run on (none: the global rayon pool).
+    pub fn pool(&self) -> Option<&ThreadPool> {
+        self.pool.as_deref()
+    }
+
     /// Run the stages on `pool` (default: the global rayon pool).
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
         self.pool = Some(pool);

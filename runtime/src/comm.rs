@@ -36,6 +36,9 @@ pub struct CommStats {
     pub bytes: u64,
     /// Nanoseconds blocked in receives and completions.
     pub wait_ns: u64,
+    /// CPU nanoseconds the waiting thread spent in them (an MPI receive polls, a channel
+    /// sleeps): not work, for the balancer's CPU measure.
+    pub wait_cpu_ns: u64,
 }
 
 impl CommStats {
@@ -44,11 +47,24 @@ impl CommStats {
         self.messages += other.messages;
         self.bytes += other.bytes;
         self.wait_ns += other.wait_ns;
+        self.wait_cpu_ns += other.wait_cpu_ns;
+    }
+
+    /// Accounts a wait that began at `start` (wall) and `cpu_start` (this thread's CPU clock).
+    pub(crate) fn waited(&mut self, start: std::time::Instant, cpu_start: f64) {
+        self.wait_ns += ns_since(start);
+        let cpu = (crate::pool::thread_cpu_seconds() - cpu_start).max(0.0);
+        self.wait_cpu_ns += (cpu * 1e9) as u64;
     }
 
     /// The blocked time [s].
     pub fn wait_seconds(&self) -> f64 {
         self.wait_ns as f64 * 1e-9
+    }
+
+    /// The CPU time spent blocked [s].
+    pub fn wait_cpu_seconds(&self) -> f64 {
+        self.wait_cpu_ns as f64 * 1e-9
     }
 }
 

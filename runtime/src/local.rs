@@ -1,6 +1,7 @@
 //! In-process ranks: each rank is a thread, each ordered pair of ranks a channel.
 
-use crate::comm::{Comm, CommError, CommStats, Outgoing, Tag, ns_since};
+use crate::comm::{Comm, CommError, CommStats, Outgoing, Tag};
+use crate::pool::thread_cpu_seconds;
 use crossbeam_channel::{Receiver, Sender, unbounded};
 
 struct Packet {
@@ -51,9 +52,9 @@ impl LocalComm {
     }
 
     fn recv(&mut self, from: usize, tag: Tag) -> Result<Vec<u8>, CommError> {
-        let start = std::time::Instant::now();
+        let (start, cpu) = (std::time::Instant::now(), thread_cpu_seconds());
         let p = self.from[from].recv().map_err(|_| CommError::Disconnected { rank: self.rank, peer: from });
-        self.stats.wait_ns += ns_since(start);
+        self.stats.waited(start, cpu);
         let p = p?;
         if p.tag != tag {
             return Err(CommError::Protocol { rank: self.rank, from, expected: tag, got: p.tag });

@@ -2,7 +2,8 @@
 //! progress point, the rank's main thread, so funnelled threading suffices; [`MpiComm::init`]
 //! asks for it and refuses to run if MPI grants less.
 
-use crate::comm::{BROADCAST, Comm, CommError, CommStats, GATHER, Outgoing, Tag, ns_since};
+use crate::comm::{BROADCAST, Comm, CommError, CommStats, GATHER, Outgoing, Tag};
+use crate::pool::thread_cpu_seconds;
 use mpi::Threading;
 use mpi::environment::Universe;
 use mpi::topology::SimpleCommunicator;
@@ -68,22 +69,24 @@ impl Comm for MpiComm {
             self.stats.bytes += data.len() as u64;
         }
         let world = &self.world;
-        let mut waited = 0;
+        let mut waited = None;
         let received = mpi::request::multiple_scope(outgoing.len(), |scope, coll| {
             for (to, tag, data) in &outgoing {
                 coll.add(world.process_at_rank(*to as i32).immediate_send_with_tag(scope, &data[..], i32::from(*tag)));
             }
-            let start = Instant::now();
+            let (start, cpu) = (Instant::now(), thread_cpu_seconds());
             let received: Vec<Vec<u8>> = expected
                 .iter()
                 .map(|&(from, tag)| world.process_at_rank(from as i32).receive_vec_with_tag::<u8>(i32::from(tag)).0)
                 .collect();
             let mut done = Vec::new();
             coll.wait_all(&mut done);
-            waited += ns_since(start);
+            waited = Some((start, cpu));
             received
         });
-        self.stats.wait_ns += waited;
+        if let Some((start, cpu)) = waited {
+            self.stats.waited(start, cpu);
+        }
         if received.len() != expected.len() {
             return Err(self.err("lost a message".into()));
         }
@@ -98,11 +101,11 @@ impl Comm for MpiComm {
             return Ok(None);
         }
         let mut parts = vec![data];
-        let start = Instant::now();
+        let (start, cpu) = (Instant::now(), thread_cpu_seconds());
         for r in 1..self.size() {
             parts.push(self.world.process_at_rank(r as i32).receive_vec_with_tag::<u8>(i32::from(GATHER)).0);
         }
-        self.stats.wait_ns += ns_since(start);
+        self.stats.waited(start, cpu);
         Ok(Some(parts))
     }
 
@@ -115,9 +118,9 @@ impl Comm for MpiComm {
             }
             Ok(data)
         } else {
-            let start = Instant::now();
+            let (start, cpu) = (Instant::now(), thread_cpu_seconds());
             let data = self.world.process_at_rank(0).receive_vec_with_tag::<u8>(i32::from(BROADCAST)).0;
-            self.stats.wait_ns += ns_since(start);
+            self.stats.waited(start, cpu);
             Ok(data)
         }
     }

@@ -2,6 +2,29 @@
 //! its threads pinned to those cores with hwloc (feature `hwloc`).
 
 use rayon::{ThreadPool, ThreadPoolBuildError, ThreadPoolBuilder};
+use std::time::Instant;
+
+/// CPU time the calling thread has run [s] (`CLOCK_THREAD_CPUTIME_ID`): unlike wall time
+/// it does not grow while the OS runs another rank's thread on the core, which is what
+/// makes it the load balancer's measure on shared and oversubscribed nodes. Where the clock
+/// is missing, wall time since the first call.
+pub fn thread_cpu_seconds() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
+        }
+    }
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// The CPU time of every worker of `pool` [s], summed (each worker reads its own clock).
+pub fn pool_cpu_seconds(pool: &ThreadPool) -> f64 {
+    pool.broadcast(|_| thread_cpu_seconds()).iter().sum()
+}
 
 /// Cores this process may run on (its affinity mask), at least 1.
 pub fn available_cores() -> usize {
