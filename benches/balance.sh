@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The load balancer against its alternatives (issue 10): dam_break_3d refined to ~314 k
 # particles (a/44), STEPS steps, rebalancing every EVERY steps, on
-#   mpirun -np 2 × 1 thread and 4 in-process ranks × 1 thread (2 × 2 slices),
+#   mpirun -np 2 × 1 thread and 4 in-process ranks × 1 thread (4 columns),
 # with balance = none / particle_count / cost_model / measured_time, and the heterogeneous
 # case — rank 1 made 1.5× slower (--slow-rank 1:1.5) — under particle_count and
 # measured_time on mpirun -np 2. Prints, per run: the imbalance of the measured busy times
@@ -40,8 +40,13 @@ printf '%-28s %9s %9s %9s %11s %9s %6s\n' run "imb.mean" "imb.worst" "worst>warm
 for policy in none particle_count cost_model measured_time; do
     run "mpi2-$policy" "${MPIRUN[@]}" -np 2 "$MPI" run "$SCENE" --threads 1 --expect-ranks 2 --balance "$policy"
 done
+# the slab is 0.073 m deep: 8 cells across, too few to cut in y within a few per cent, so
+# the 4 in-process ranks are 4 columns
+SCENE4=cases/.balance4-dam_break_3d.toml
+trap 'rm -f "$SCENE" "$SCENE4"' EXIT
+{ cat "$SCENE"; printf '\n[parallel]\ncolumns = 4\n'; } > "$SCENE4"
 for policy in none particle_count cost_model measured_time; do
-    run "local4-$policy" "$PLAIN" run "$SCENE" --ranks 4 --threads 1 --balance "$policy"
+    run "local4-$policy" "$PLAIN" run "$SCENE4" --ranks 4 --threads 1 --balance "$policy"
 done
 for policy in particle_count measured_time; do
     run "mpi2-slow-$policy" "${MPIRUN[@]}" -np 2 "$MPI" run "$SCENE" --threads 1 --expect-ranks 2 \

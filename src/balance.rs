@@ -232,8 +232,11 @@ impl Balancer {
     }
 }
 
-/// How far faces may move in one rebalance: at most a quarter of the mean piece along the
-/// axis (at least two cells), never leaving a piece narrower than the one-cell halo.
+/// How far faces may move in one rebalance: at most a sixteenth of the mean piece along
+/// the axis (at least one cell: water moves a cell in tens of steps, and one noisy window
+/// must not move much), never leaving a piece narrower than the one-cell halo; nothing
+/// moves while the measured imbalance is under 4 % (the scatter of measured times between
+/// windows on a shared node, `benches/balance.sh`).
 fn limits<const D: usize>(grid: &SliceGrid<D>) -> Limits {
     let dims = grid.dims();
     let per_column = dims[0] / grid.columns().max(1);
@@ -242,7 +245,7 @@ fn limits<const D: usize>(grid: &SliceGrid<D>) -> Limits {
     } else {
         per_column
     };
-    Limits { min_width: 1, max_move: (per_column.min(per_piece) / 4).max(2), damping: 0.7 }
+    Limits { min_width: 1, max_move: (per_column.min(per_piece) / 16).max(1), damping: 0.7, tolerance: 0.04 }
 }
 
 /// Busy-waits until this thread has run `seconds` more CPU time (a slowed rank's extra
@@ -315,7 +318,7 @@ impl Balancer {
         let steps = |f: &dyn Fn(&Window) -> f64| self.log.iter().map(|w| (w.step as f64, f(w))).collect::<Vec<_>>();
         let ranks = self.log[0].measured.len();
         let mut time = Figure::new(
-            format!("(a) time per step, {:?} balance", self.policy).to_lowercase(),
+            format!("(a) time per step, balance = {}", self.policy.name()),
             "step",
             "ms per step; particles / 10⁴",
         )

@@ -114,6 +114,18 @@ fn default_rebalance_every() -> u64 {
     50
 }
 
+impl Balance {
+    /// The name a scene gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Balance::None => "none",
+            Balance::ParticleCount => "particle_count",
+            Balance::MeasuredTime => "measured_time",
+            Balance::CostModel => "cost_model",
+        }
+    }
+}
+
 /// What moves the faces of the slice grid between steps (DESIGN §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]

@@ -32,11 +32,15 @@ pub struct Limits {
     pub max_move: usize,
     /// Fraction of the quasi-Newton step taken, in (0, 1]: measured times are noisy.
     pub damping: f64,
+    /// Imbalance (max/mean − 1 of the pieces' times) below which the faces of a segment
+    /// stay: measured times scatter by a few per cent from window to window, and faces
+    /// that chase the scatter make the balance worse, not better.
+    pub tolerance: f64,
 }
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { min_width: 1, max_move: 4, damping: 0.7 }
+        Self { min_width: 1, max_move: 4, damping: 0.7, tolerance: 0.0 }
     }
 }
 
@@ -94,6 +98,10 @@ impl Faces {
         let is_split = n >= 1 && cuts.len() == n + 1 && cuts.windows(2).all(|w| w[0] < w[1]);
         let measured = times.iter().all(|t| t.is_finite() && *t >= 0.0) && times.iter().any(|&t| t > 0.0);
         if !is_split || !measured || n.saturating_mul(min_width) > cuts[n] - cuts[0] {
+            return cuts.to_vec();
+        }
+        if imbalance(times) < limits.tolerance {
+            self.last = Some((cuts.to_vec(), times.to_vec()));
             return cuts.to_vec();
         }
         self.estimate(cuts, times);
@@ -288,7 +296,7 @@ mod tests {
     use super::*;
     use crate::{CellBox, for_each_cell};
 
-    const LIMITS: Limits = Limits { min_width: 1, max_move: 12, damping: 0.7 };
+    const LIMITS: Limits = Limits { min_width: 1, max_move: 12, damping: 0.7, tolerance: 0.0 };
 
     /// Σ f over the cells of a box.
     fn box_sum<const D: usize>(b: CellBox<D>, f: &impl Fn([usize; D]) -> f64) -> f64 {
@@ -473,6 +481,20 @@ mod tests {
         assert!(late.iter().all(|&c| c == late[0]), "the face keeps moving: {late:?}");
         let slowest = times(late[0]).iter().fold(0.0_f64, |m, &t| m.max(t));
         assert!(slowest <= 15.0, "slowest piece {slowest} at cut {}", late[0]);
+    }
+
+    /// Within the tolerance nothing moves; past it the faces move and stop once inside.
+    #[test]
+    fn faces_stay_within_the_tolerance() {
+        let limits = Limits { tolerance: 0.05, ..LIMITS };
+        let mut faces = Faces::new();
+        assert_eq!(faces.update(&[0, 10, 20], &[10.4, 9.6], &limits), vec![0, 10, 20], "4 % stays");
+        let mut cuts = vec![0, 4, 20];
+        for _ in 0..10 {
+            cuts = faces.update(&cuts, &[cuts[1] as f64, (20 - cuts[1]) as f64], &limits);
+        }
+        let t = [cuts[1] as f64, (20 - cuts[1]) as f64];
+        assert!(imbalance(&t) < 0.05 && cuts[1] != 4, "cut at {} leaves {:.3}", cuts[1], imbalance(&t));
     }
 
     #[test]
