@@ -199,9 +199,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             )));
         }
         let built = setup::build::<D>(scene)?;
-        let reach = built.params.kernel(D).support() / built.params.dx;
         let counts = Counts::of(built.particles.count_by_kind());
         let support = built.params.kernel(D).support();
+        let reach = support / built.params.dx;
         let domain = built.domain;
         let global = CellGrid::covering(Vector::ZERO, support, domain.lo, domain.hi);
         let slices = decompose(&built.particles, &global, split)?;

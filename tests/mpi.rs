@@ -30,7 +30,11 @@ fn scene_file(case: &str, overrides: &[&str]) -> TempScene {
         let line = text.lines().find(|l| l.starts_with(&format!("{key} ="))).unwrap().to_string();
         text = text.replacen(&line, &format!("{key} = {value}"), 1);
     }
-    let path = common::root().join("cases").join(format!(".mpi-test-{}-{case}.toml", std::process::id()));
+    // one file per call: tests run concurrently, and a scene rewritten while another
+    // test's MPI processes read it gives those processes different particles
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = common::root().join("cases").join(format!(".mpi-test-{}-{n}-{case}.toml", std::process::id()));
     std::fs::write(&path, text).unwrap();
     TempScene(path)
 }
