@@ -24,9 +24,6 @@
 //! Whatever the policy, the measured times are reported (`balance.csv`, the imbalance in
 //! `summary.json`), so policies can be compared on what matters.
 
-use crate::driver::RunError;
-use crate::output::{OutputError, write_atomic};
-use crate::plot::{Figure, Series, write_panels};
 use crate::scene::Balance;
 use eisph_decomposition::SliceGrid;
 use eisph_decomposition::balance::{GridBalancer, Limits, imbalance};
@@ -34,7 +31,6 @@ use eisph_runtime::CommStats;
 use eisph_runtime::pool::{pool_cpu_seconds, thread_cpu_seconds};
 use rayon::ThreadPool;
 use serde::Serialize;
-use std::path::Path;
 use std::time::Instant;
 
 /// One rebalance window, as `balance.csv` writes it.
@@ -304,38 +300,5 @@ impl Balancer {
             moves: self.log.iter().filter(|w| w.moved).count(),
             imbalance: self.summary(),
         }
-    }
-
-    /// `balance.csv` and `plots/balance.png` in `out` (rank 0; nothing without windows):
-    /// (a) time per step and particles against step, (b) each rank's share of the plan.
-    pub fn write(&self, out: &Path, dim: usize) -> Result<(), RunError> {
-        if self.log.is_empty() {
-            return Ok(());
-        }
-        write_atomic(&out.join("balance.csv"), csv(&self.log).as_bytes())?;
-        let dir = out.join("plots");
-        std::fs::create_dir_all(&dir).map_err(|source| OutputError::Io { path: dir.clone(), source })?;
-        let steps = |f: &dyn Fn(&Window) -> f64| self.log.iter().map(|w| (w.step as f64, f(w))).collect::<Vec<_>>();
-        let ranks = self.log[0].measured.len();
-        let mut time = Figure::new(
-            format!("(a) time per step, balance = {}", self.policy.name()),
-            "step",
-            "ms per step; particles / 10⁴",
-        )
-        .with_series(Series::line("wall time per step [ms]", steps(&|w| w.step_seconds * 1e3)))
-        .with_series(Series::line(
-            "slowest rank's busy time [ms]",
-            steps(&|w| w.measured.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3),
-        ))
-        .with_series(Series::line("particles / 10⁴", steps(&|w| w.particles as f64 * 1e-4)));
-        time.log_y = false;
-        let unit = if dim == 3 { "area in x–y [m²]" } else { "width in x [m]" };
-        let mut share = Figure::new("(b) each rank's share of the plan", "step", unit);
-        for r in 0..ranks {
-            share = share
-                .with_series(Series::line(format!("rank {r}"), steps(&|w| w.extent.get(r).copied().unwrap_or(0.0))));
-        }
-        write_panels(&dir.join("balance.png"), &[time, share])?;
-        Ok(())
     }
 }

@@ -8,11 +8,12 @@
 //! outputs are observers of the driver's loop: [`Snapshots`], [`GaugeSampler`],
 //! [`Progress`] and the containment check ([`ContainmentCheck`]).
 
-use crate::balance::BalanceReport;
+use crate::balance::{self, BalanceReport, Balancer, Window};
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::gauges::{Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotWriter, write_atomic};
+use crate::plot::{Figure, Series, write_panels};
 use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
 use eisph_physics::{Kind, Solver, StepStats};
@@ -414,7 +415,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     if let (Some(path), Some(events)) = (&opts.trace, &events) {
         write_chrome_trace(path, events).map_err(|source| OutputError::Io { path: path.clone(), source })?;
     }
-    run.balancer.write(&opts.out, D)?;
+    write_balance(&run.balancer, &opts.out, D)?;
     let gauges = gauges.gauges;
     if !gauges.is_empty() {
         gauges.write_plots(&opts.out)?;
@@ -515,4 +516,37 @@ fn update_bar<const D: usize>(bar: &ProgressBar, solver: &Solver<D>, started: In
         particles,
         fluid_here
     ));
+}
+
+/// `balance.csv` and `plots/balance.png` in `out` (rank 0; nothing without windows):
+/// (a) time per step and particles against step, (b) each rank's share of the plan.
+fn write_balance(balancer: &Balancer, out: &Path, dim: usize) -> Result<(), RunError> {
+    if balancer.log.is_empty() {
+        return Ok(());
+    }
+    write_atomic(&out.join("balance.csv"), balance::csv(&balancer.log).as_bytes())?;
+    let dir = out.join("plots");
+    std::fs::create_dir_all(&dir).map_err(|source| OutputError::Io { path: dir.clone(), source })?;
+    let steps = |f: &dyn Fn(&Window) -> f64| balancer.log.iter().map(|w| (w.step as f64, f(w))).collect::<Vec<_>>();
+    let ranks = balancer.log[0].measured.len();
+    let mut time = Figure::new(
+        format!("(a) time per step, balance = {}", balancer.policy.name()),
+        "step",
+        "ms per step; particles / 10⁴",
+    )
+    .with_series(Series::line("wall time per step [ms]", steps(&|w| w.step_seconds * 1e3)))
+    .with_series(Series::line(
+        "slowest rank's busy time [ms]",
+        steps(&|w| w.measured.iter().fold(0.0_f64, |a, &b| a.max(b)) * 1e3),
+    ))
+    .with_series(Series::line("particles / 10⁴", steps(&|w| w.particles as f64 * 1e-4)));
+    time.log_y = false;
+    let unit = if dim == 3 { "area in x–y [m²]" } else { "width in x [m]" };
+    let mut share = Figure::new("(b) each rank's share of the plan", "step", unit);
+    for r in 0..ranks {
+        share =
+            share.with_series(Series::line(format!("rank {r}"), steps(&|w| w.extent.get(r).copied().unwrap_or(0.0))));
+    }
+    write_panels(&dir.join("balance.png"), &[time, share])?;
+    Ok(())
 }
