@@ -15,7 +15,7 @@
 //!            face, then ordered with every piece at least min_width cells wide; taken
 //!            (or a half, a quarter of it) only if the model predicts max_k T_k falls
 //!            by 1 % of the mean, and not back to the cuts last left while those
-//!            measured no better
+//!            measured no better; no step at all while max/mean − 1 < tolerance
 //! ```
 //! [Sch70] Schubert, *Modification of a quasi-Newton method for nonlinear equations with a
 //! sparse Jacobian*, Math. Comp. 24 (1970): Broyden's update restricted to the nonzeros of
@@ -440,7 +440,7 @@ mod tests {
     #[test]
     fn noise_on_a_coarse_grid_does_not_swap_layers() {
         let noisy = |t: [f64; 2], round: usize| {
-            let e = if round % 2 == 0 { 0.04 } else { -0.04 };
+            let e = if round.is_multiple_of(2) { 0.04 } else { -0.04 };
             vec![t[0] * (1.0 + e), t[1] * (1.0 - e)]
         };
         for start in [10, 6] {
