@@ -347,6 +347,16 @@ fn sort_runs_by_id(order: &mut [u32], cell_of: &[u32], id: &[u64]) {
     }
 }
 
+impl<const D: usize> Subdomain<D> {
+    /// The blocks of a stage, the dummy → wall links and the particles, borrowed apart so
+    /// a stage can read the lists and write a field.
+    pub fn stage_view_mut(&mut self) -> (Blocks<'_, BlockNeighbours>, &[u32], &mut Particles<D>) {
+        let (interior, border) = self.blocks.split_at(self.n_interior_blocks);
+        let blocks = Blocks { interior, border, n_interior: self.n_interior, n_owned: self.n_owned };
+        (blocks, &self.parent_index, &mut self.particles)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -381,15 +391,5 @@ mod tests {
             assert_eq!(s.particles.id[j], s.particles.parent[i]);
         }
         assert_eq!(s.blocks().len(), 2);
-    }
-}
-
-impl<const D: usize> Subdomain<D> {
-    /// The blocks of a stage, the dummy → wall links and the particles, borrowed apart so
-    /// a stage can read the lists and write a field.
-    pub fn stage_view_mut(&mut self) -> (Blocks<'_, BlockNeighbours>, &[u32], &mut Particles<D>) {
-        let (interior, border) = self.blocks.split_at(self.n_interior_blocks);
-        let blocks = Blocks { interior, border, n_interior: self.n_interior, n_owned: self.n_owned };
-        (blocks, &self.parent_index, &mut self.particles)
     }
 }

@@ -371,8 +371,8 @@ mod tests {
     fn without_exchange_every_block_runs_once() {
         let all: Vec<Range2> = (0..5).map(|b| Range2(3 * b..3 * b + 3)).collect();
         let blocks = Blocks { interior: &all[..3], border: &all[3..], n_interior: 9, n_owned: 15 };
-        let mut a = vec![0.0; 15];
-        let mut b = vec![0usize; 15];
+        let mut a = [0.0; 15];
+        let mut b = [0usize; 15];
         let compute = |blk: &Range2, (x, n): (&mut [f64], &mut [usize])| {
             for (k, (v, c)) in blk.range().zip(x.iter_mut().zip(n.iter_mut())) {
                 *v += k as f64;
@@ -382,7 +382,7 @@ mod tests {
         Stage { pool: None, recorder: None, parallel: true }
             .run::<_, _, _, String>("test", blocks, (&mut a[..], &mut b[..]), &compute, None)
             .unwrap();
-        assert_eq!(b, vec![1; 15]);
+        assert_eq!(b, [1; 15]);
         assert!(a.iter().enumerate().all(|(k, &v)| v == k as f64));
     }
 }
