@@ -2,6 +2,9 @@
 """Compares the last snapshots of two runs bit for bit, particle by particle (by id).
 
     same_bits.py REF_OUT NEW_OUT [LABEL]     exit 1 when any field differs
+
+With SAME_BITS_KINDS=fluid only fluid particles are compared (changes that leave every
+fluid bit alone but change idle boundary particles, e.g. walls made lazily).
 """
 import os
 import sys
@@ -15,7 +18,11 @@ def last(out):
     name = sorted(f for f in os.listdir(folder) if f.endswith(".h5"))[-1]
     f = h5py.File(os.path.join(folder, name), "r")
     order = np.argsort(f["id"][:])
-    return int(f.attrs["step"]), {k: f[k][:][order] for k in ("id", "kind", "pos", "vel", "p", "rho")}
+    data = {k: f[k][:][order] for k in ("id", "kind", "pos", "vel", "p", "rho")}
+    if os.environ.get("SAME_BITS_KINDS") == "fluid":
+        keep = data["kind"] == 0
+        data = {k: v[keep] for k, v in data.items()}
+    return int(f.attrs["step"]), data
 
 
 ref_step, ref = last(sys.argv[1])

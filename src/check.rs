@@ -1,10 +1,12 @@
 //! `eisph check`: what a scene will cost and where it is near a known limit, without running.
 
 use crate::driver::Counts;
-use crate::scene::{Scene, TimeStep};
+use crate::scene::{Scene, TimeStep, WallsMode};
 use crate::setup::{self, SetupError};
 use eisph_physics::PressureModel;
+use eisph_physics::boundary::Growth;
 use eisph_physics::lattice::transverse_stability;
+use eisph_physics::neighbours::CellGrid;
 use eisph_physics::{Particles, Vector};
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -39,6 +41,23 @@ pub fn warnings(scene: &Scene) -> Vec<String> {
              still water will stir at ~0.1 m/s. h/dx = 1.4 is stable.",
             params.kernel, params.h_over_dx
         ));
+    }
+    let boxes = scene.fluid_blocks.iter().enumerate().map(|(i, b)| (format!("fluid_block[{i}]"), &b.min_m, &b.max_m));
+    let walls = scene.walls.iter().enumerate().map(|(i, w)| (format!("wall[{i}]"), &w.min_m, &w.max_m));
+    for (key, min, max) in boxes.chain(walls) {
+        let mut b = eisph_physics::geometry::Aabb::<3> { min: Vector::ZERO, max: Vector::ZERO };
+        for a in 0..d.min(3) {
+            b.min[a] = min[a];
+            b.max[a] = max[a];
+        }
+        for (a, moved) in b.lattice_shift(params.dx).iter().enumerate().take(d) {
+            if *moved != 0.0 {
+                w.push(format!(
+                    "{key}: its {}-max face moves {moved:+.4} m onto the particle lattice (edges become whole numbers of dx from min_m)",
+                    crate::containment::axis_name(a, d)
+                ));
+            }
+        }
     }
     let eps = long_wave_epsilon(scene);
     if params.alpha > 0.5 * eps {
@@ -85,16 +104,55 @@ pub fn report(scene: &Scene) -> Result<String, SetupError> {
 
 fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     let params = setup::params(scene);
-    let ps: Particles<D> = setup::particles(scene, &setup::params(scene))?;
-    let counts = Counts::of(ps.count_by_kind());
+    let walls = setup::wall_set::<D>(scene, &params, setup::fluid_ids(scene, &params))?;
     let kernel = params.kernel(D);
+    // Counted, not built: a site at full resolution may not fit in memory. Tiles depend
+    // only on the grid's origin and edge, so any grid covering the walls will do.
+    let (lo, hi) = walls.bounds().unwrap_or((Vector::ZERO, Vector::ZERO));
+    let grid = CellGrid::covering(Vector::ZERO, kernel.support(), lo, hi);
+    let growth = Growth::new(&grid, &walls);
+    let mut wet = vec![false; growth.n_tiles()];
+    let (mut n_fluid, mut top, mut bottom) = (0usize, f64::NEG_INFINITY, f64::INFINITY);
+    setup::fluid_sites(scene, &params, &walls, |_, x: Vector<D>| {
+        n_fluid += 1;
+        top = top.max(x.z());
+        bottom = bottom.min(x.z());
+        growth.mark(&grid, &mut wet, x);
+    })?;
+    let every = walls.count(&grid, None);
+    let lazy = scene.simulation.walls == WallsMode::Lazy;
+    let start = if lazy {
+        let reach = setup::wall_reach::<D>(&params, params.dx);
+        let mut g = growth.clone();
+        let tiles = g.take_new(&g.mask(&grid, &wet, reach));
+        let c = walls.count(&grid, Some(&tiles));
+        Some((c, tiles.len()))
+    } else {
+        None
+    };
+    let made = start.map_or(every, |(c, _)| c);
+    let counts = Counts::of([n_fluid, made[1], made[2]]);
     let mut r = String::new();
     let _ = writeln!(r, "scene        {} ({D}-D)", scene.path.display());
     let _ = writeln!(
         r,
-        "particles    {} fluid, {} wall, {} dummy, {} in all",
-        counts.fluid, counts.wall, counts.dummy, counts.total
+        "particles    {} fluid, {} wall, {} dummy, {} in all{}",
+        counts.fluid,
+        counts.wall,
+        counts.dummy,
+        counts.total,
+        if lazy { " at the start" } else { "" }
     );
+    if let Some((_, tiles)) = start {
+        let _ = writeln!(
+            r,
+            "walls        lazy: {} wall + dummy particles in {tiles} of {} tiles at the start ({:.1} %); {} if every tile were made",
+            made[1] + made[2],
+            growth.n_tiles(),
+            100.0 * (made[1] + made[2]) as f64 / ((every[1] + every[2]).max(1)) as f64,
+            every[1] + every[2]
+        );
+    }
     let neighbours = lattice_neighbours(kernel.support(), params.dx, D);
     let per_particle = bytes_per_particle::<D>(neighbours);
     let _ = writeln!(
@@ -119,10 +177,7 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
         }
         TimeStep::Adaptive { cfl, max_s, .. } => {
             // A fluid falling from its highest point sets the speed scale √(2 g z).
-            let top =
-                ps.pos.iter().zip(&ps.kind).filter(|(_, k)| **k == eisph_physics::Kind::Fluid).map(|(x, _)| x.z());
-            let bottom = ps.pos.iter().map(|x: &Vector<D>| x.z()).fold(f64::INFINITY, f64::min);
-            let height = top.fold(f64::NEG_INFINITY, f64::max) - bottom;
+            let height = top - bottom.min(lo.z());
             let speed = (2.0 * params.gravity * height.max(0.0)).sqrt();
             let dt = if speed > 0.0 { (cfl * params.h() / speed).min(*max_s) } else { *max_s };
             let _ = writeln!(

@@ -14,12 +14,14 @@
 
 use crate::scene::{Scene, WallKind};
 use crate::setup::Domain;
+use eisph_physics::boundary::SiteWalls;
 use eisph_physics::geometry::Aabb;
 use eisph_physics::{Kind, Params, Particles, Vector};
 use eisph_runtime::{Comm, CommError};
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::fmt;
+use std::sync::Arc;
 
 /// A wall face a fluid particle can be behind.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -31,6 +33,8 @@ pub enum Face {
         max: bool,
     },
     Obstacle(usize),
+    /// A solid of the scene's site (terrain, building, mesh, or its closed sides).
+    Site,
 }
 
 impl Face {
@@ -43,6 +47,7 @@ impl Face {
                 format!("{}-{} wall of tank {tank}", axis_name(axis, dim), if max { "max" } else { "min" })
             }
             Face::Obstacle(o) => format!("face of obstacle {o}"),
+            Face::Site => "a wall of the site (terrain, building, mesh or its sides)".to_string(),
         }
     }
 
@@ -50,14 +55,17 @@ impl Face {
         match self {
             Face::Tank { tank, axis, max } => [0.0, tank as f64, axis as f64, f64::from(u8::from(max))],
             Face::Obstacle(o) => [1.0, o as f64, 0.0, 0.0],
+            Face::Site => [2.0, 0.0, 0.0, 0.0],
         }
     }
 
     fn decode(v: &[f64]) -> Self {
         if v[0] == 0.0 {
             Face::Tank { tank: v[1] as usize, axis: v[2] as usize, max: v[3] != 0.0 }
-        } else {
+        } else if v[0] == 1.0 {
             Face::Obstacle(v[1] as usize)
+        } else {
+            Face::Site
         }
     }
 }
@@ -93,6 +101,7 @@ pub struct Walls<const D: usize> {
     /// Inner faces of the tanks.
     tanks: Vec<Aabb<D>>,
     obstacles: Vec<Aabb<D>>,
+    site: Option<Arc<SiteWalls>>,
     domain: Domain<D>,
 }
 
@@ -134,7 +143,7 @@ pub struct Survey {
 }
 
 impl<const D: usize> Walls<D> {
-    pub fn new(scene: &Scene, params: &Params, domain: Domain<D>) -> Self {
+    pub fn new(scene: &Scene, params: &Params, domain: Domain<D>, site: Option<Arc<SiteWalls>>) -> Self {
         let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
         let dx = params.dx;
         let layers = eisph_physics::geometry::wall_layers(params.kernel(D).support(), dx);
@@ -143,6 +152,7 @@ impl<const D: usize> Walls<D> {
             thickness: layers as f64 * dx,
             tanks: walls(WallKind::Tank).collect(),
             obstacles: walls(WallKind::Obstacle).collect(),
+            site,
             domain,
         }
     }
@@ -195,6 +205,14 @@ impl<const D: usize> Walls<D> {
             let depth = (0..D).map(|k| (x[k] - b.min[k]).min(b.max[k] - x[k])).fold(f64::INFINITY, f64::min);
             if depth > 0.0 && deepest.is_none_or(|d| depth > d.0) {
                 deepest = Some((depth, Face::Obstacle(o)));
+            }
+        }
+        if deepest.is_none()
+            && let Some(site) = &self.site
+        {
+            let depth = site.depth_inside([x[0], x[1], x[D - 1]], 2.0 * self.thickness);
+            if depth > 0.0 {
+                deepest = Some((depth, Face::Site));
             }
         }
         match deepest {

@@ -19,8 +19,8 @@ use crate::output::OutputError;
 use crate::scene::{Balance, Scene};
 use crate::setup::{self, Domain, SetupError};
 use eisph_decomposition::{DecompositionError, SliceGrid};
-use eisph_physics::neighbours::CellGrid;
-use eisph_physics::{Particles, Solver, SolverError, StepStats, Vector};
+use eisph_physics::boundary::{Growth, WallSet};
+use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats, Vector};
 use eisph_ranks::{Decomposed, Split, decompose, layout, modelled_cost, owned_part};
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
 use eisph_runtime::{Comm, CommError, CommStats, Trace};
@@ -169,6 +169,11 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     pub balancer: Balancer,
     /// Neighbours of a particle in the bulk, for the modelled cost.
     full_neighbourhood: f64,
+    /// Every boundary particle as rules, and (lazy walls) the tiles made so far.
+    wall_set: WallSet<D>,
+    growth: Option<Growth>,
+    /// [`Setup::wall_reach`] without travel [m].
+    wall_reach: f64,
 }
 
 impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
@@ -203,10 +208,12 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let support = built.params.kernel(D).support();
         let reach = support / built.params.dx;
         let domain = built.domain;
-        let global = CellGrid::covering(Vector::ZERO, support, domain.lo, domain.hi);
+        let global = built.grid();
+        let wall_reach = built.wall_reach(0.0);
         let slices = decompose(&built.particles, &global, split)?;
         let mine = owned_part(&built.particles, &global, &slices, rank);
-        let walls = Walls::new(scene, &built.params, domain);
+        let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
+        let (wall_set, growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
         let (grid, border) = layout(&global, &slices.plan(rank));
         solver.sub.set_layout(grid, border);
@@ -257,7 +264,76 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             step_seconds: 0.0,
             balancer,
             full_neighbourhood,
+            wall_set,
+            growth,
+            wall_reach,
         })
+    }
+
+    /// Lazy walls: the tiles made so far and the tiles of the whole wall set.
+    pub fn wall_tiles(&self) -> Option<(usize, usize)> {
+        self.growth.as_ref().map(|g| (g.made_tiles, g.n_tiles()))
+    }
+
+    /// Lazy walls, after a step: every rank marks the tiles within reach of its fluid
+    /// (what the fluid can read, plus twice the distance the fastest particle covers in the
+    /// next step), the ranks OR their marks, and the tiles not made before are made — every
+    /// rank makes all of them, counts them, and keeps the particles it owns; then halo and
+    /// lists are rebuilt as after a rebalance. The fluid's state does not change.
+    fn grow_walls(&mut self, stats: &StepStats) -> Result<(), RunError> {
+        let Some(growth) = self.growth.as_mut() else { return Ok(()) };
+        let start = Instant::now();
+        let dx = self.solver.params().dx;
+        let reach = self.wall_reach + (2.0 * stats.max_speed * self.solver.next_dt()).max(dx);
+        let grid = self.ex.global().clone();
+        let ps = self.solver.particles();
+        let n = self.solver.sub.n_owned();
+        let fluid = (0..n).filter(|&i| ps.kind[i] == Kind::Fluid).map(|i| ps.pos[i]);
+        let mut mask = growth.wanted(&grid, fluid, reach);
+        let comm = self.ex.comm();
+        if comm.size() > 1 {
+            let bytes: Vec<u8> = mask.iter().flat_map(|w| w.to_le_bytes()).collect();
+            let merged = match comm.gather(bytes)? {
+                Some(parts) => {
+                    let mut or = vec![0u64; mask.len()];
+                    for p in &parts {
+                        for (w, c) in or.iter_mut().zip(p.chunks_exact(8)) {
+                            *w |= u64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
+                        }
+                    }
+                    or.iter().flat_map(|w| w.to_le_bytes()).collect()
+                }
+                None => Vec::new(),
+            };
+            let merged = comm.broadcast(merged)?;
+            if merged.len() != 8 * mask.len() {
+                return Err(RunError::Invariant("lazy walls: bad tile mask message".into()));
+            }
+            mask = merged.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+        }
+        let tiles = growth.take_new(&mask);
+        if tiles.is_empty() {
+            return Ok(());
+        }
+        let mut made = Particles::default();
+        self.wall_set.generate_tiles(&grid, &tiles, &mut made);
+        let [_, wall, dummy] = made.count_by_kind();
+        let c = self.counts;
+        self.counts = Counts::of([c.fluid, c.wall + wall, c.dummy + dummy]);
+        let rank = self.ex.comm().rank();
+        let slices = self.ex.slices();
+        let mut mine = Particles::default();
+        for i in 0..made.len() {
+            if slices.owner(grid.local_coords(made.pos[i])) == rank {
+                mine.push(made.get(i));
+            }
+        }
+        self.solver.sub.append_owned(&mine);
+        self.solver.relayout(&mut self.ex)?;
+        if let Some(t) = &self.trace {
+            t.exchange("grow walls", start, Instant::now());
+        }
+        Ok(())
     }
 
     pub fn comm(&mut self) -> &mut C {
@@ -286,6 +362,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         }
         while !stop.reached(&self.solver) {
             let stats = self.step()?;
+            self.grow_walls(&stats)?;
             if self.ranks() > 1 && self.balancer.due(self.solver.steps()) {
                 self.rebalance()?;
             }

@@ -153,6 +153,10 @@ enum Command {
     Check {
         /// Scene file (TOML).
         scene: PathBuf,
+        /// Count the scene at this particle spacing instead of its own `dx_m` [m] (the
+        /// geometry is in metres: a site checked at full resolution without building it).
+        #[arg(long, value_name = "M")]
+        dx: Option<f64>,
     },
 }
 
@@ -360,8 +364,12 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             say!("stress.csv in {} ({} rank(s))", out.display(), report.ranks);
             Ok(())
         }
-        Command::Check { scene } => {
-            let scene = Scene::load(&scene)?;
+        Command::Check { scene, dx } => {
+            positive("--dx", dx)?;
+            let mut scene = Scene::load(&scene)?;
+            if let Some(dx) = dx {
+                scene.simulation.dx_m = dx;
+            }
             let _ = std::io::stdout().write_all(check::report(&scene)?.as_bytes());
             Ok(())
         }

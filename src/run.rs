@@ -113,9 +113,26 @@ pub struct Summary {
     pub final_gauges: Vec<(String, f64)>,
     /// Fluid through walls and outside the domain, checked after every step.
     pub containment: Containment,
+    /// Wall and dummy particles: made up front or lazily, how many, how many idle.
+    pub walls: WallsReport,
     pub parallel: Parallel,
     /// The scene as parsed, defaults filled in.
     pub options: Scene,
+}
+
+/// The boundary particles of a run (`summary.json` → `walls`).
+#[derive(Clone, Debug, Serialize)]
+pub struct WallsReport {
+    /// `eager` (all made at the start) or `lazy` (made tile by tile as water comes near).
+    pub mode: &'static str,
+    /// Wall + dummy particles at the start and at the end (the peak: none are removed).
+    pub at_start: usize,
+    pub peak: usize,
+    /// Lazy walls: tiles made by the end, of all the wall set spans.
+    pub tiles_made: Option<usize>,
+    pub tiles_total: Option<usize>,
+    /// Wall particles with no fluid within r_c at the end: idle, no stage works on them.
+    pub idle_at_end: usize,
 }
 
 /// Peak resident memory of this process (Linux `VmHWM`).
@@ -381,20 +398,23 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     // Collective wrap-up: traffic, particle counts per rank, containment, trace.
     let mut totals = [run.traffic.messages as f64, run.traffic.bytes as f64];
     run.comm().sum(&mut totals)?;
-    let mut owned = Vec::with_capacity(3 * u64::SIZE);
+    let mut owned = Vec::with_capacity(4 * u64::SIZE);
     for n in run.solver.particles().count_by_kind_of(run.solver.sub.n_owned()) {
         (n as u64).put(&mut owned);
     }
-    let per_rank: Vec<Counts> = match run.comm().gather(owned)? {
+    (run.solver.sub.n_idle_walls() as u64).put(&mut owned);
+    let (per_rank, idle): (Vec<Counts>, Vec<usize>) = match run.comm().gather(owned)? {
         Some(parts) => parts
             .iter()
             .map(|b| {
                 let n = |k: usize| b.get(8 * k..8 * k + 8).and_then(u64::get).map(|n| n as usize);
-                Some(Counts::of([n(0)?, n(1)?, n(2)?]))
+                Some((Counts::of([n(0)?, n(1)?, n(2)?]), n(3)?))
             })
-            .collect::<Option<_>>()
-            .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?,
-        None => Vec::new(),
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?
+            .into_iter()
+            .unzip(),
+        None => (Vec::new(), Vec::new()),
     };
     let containment = check.summary(&mut run)?;
     let events = match run.trace.clone() {
@@ -424,6 +444,16 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let steps = solver.steps().max(1) as f64;
     let isph = matches!(solver.params().pressure, eisph_physics::PressureModel::Isph { .. });
     let peak = peak_memory_bytes();
+    let tiles = run.wall_tiles();
+    let walls = WallsReport {
+        mode: scene.simulation.walls.name(),
+        at_start: counts.wall + counts.dummy,
+        peak: run.counts.wall + run.counts.dummy,
+        tiles_made: tiles.map(|t| t.0),
+        tiles_total: tiles.map(|t| t.1),
+        idle_at_end: idle.iter().sum(),
+    };
+    let counts = run.counts;
     let summary = Summary {
         eisph_version: env!("CARGO_PKG_VERSION"),
         scene: scene.path.display().to_string(),
@@ -443,6 +473,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         isph_last_residual: isph.then(|| solver.last_solve().residual),
         final_gauges: gauges.latest(),
         containment: containment.unwrap_or_default(),
+        walls,
         parallel: Parallel {
             backend: run.comm().backend(),
             ranks: size,

@@ -55,6 +55,9 @@ pub struct Scene {
     pub walls: Vec<Wall>,
     #[serde(default, rename = "gauge")]
     pub gauges: Vec<Gauge>,
+    /// Terrain, buildings and meshes, and the region water may occupy among them (3-D).
+    #[serde(default)]
+    pub site: Option<SiteSection>,
     #[serde(default)]
     pub parallel: Option<ParallelSection>,
     #[serde(default)]
@@ -163,6 +166,69 @@ pub struct Simulation {
     /// Write HDF5 snapshots at the output interval (gauges are always written).
     #[serde(default = "yes")]
     pub snapshots: bool,
+    /// When wall and dummy particles are made: all at the start, or tile by tile as the
+    /// water comes near (DESIGN §7; the fluid's state is the same bit for bit).
+    #[serde(default)]
+    pub walls: WallsMode,
+}
+
+/// `simulation.walls`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WallsMode {
+    #[default]
+    Eager,
+    Lazy,
+}
+
+impl WallsMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            WallsMode::Eager => "eager",
+            WallsMode::Lazy => "lazy",
+        }
+    }
+}
+
+/// `[site]`: a 3-D site of terrain, buildings and meshes. Water lives inside the box
+/// `min_m`–`max_m`: beside and below it is solid (the site is closed at its sides), above
+/// it is air.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteSection {
+    pub min_m: Vec<f64>,
+    pub max_m: Vec<f64>,
+    #[serde(default)]
+    pub terrain: Option<TerrainSection>,
+    #[serde(default, rename = "building")]
+    pub buildings: Vec<eisph_geometry::building::BuildingSpec>,
+    #[serde(default, rename = "mesh")]
+    pub meshes: Vec<MeshSection>,
+}
+
+/// `[site.terrain]`: an ESRI ASCII grid of ground heights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainSection {
+    pub file: PathBuf,
+    /// Added to the grid's positions and heights.
+    #[serde(default)]
+    pub offset_m: Option<Vec<f64>>,
+}
+
+/// `[[site.mesh]]`: a closed triangle mesh (STL, binary or ASCII), x' = scale·x + offset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSection {
+    pub file: PathBuf,
+    #[serde(default = "unit_scale")]
+    pub scale: f64,
+    #[serde(default)]
+    pub offset_m: Option<Vec<f64>>,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 fn default_h_over_dx() -> f64 {
@@ -568,6 +634,24 @@ impl Scene {
         for (i, w) in self.walls.iter().enumerate() {
             check_box(&format!("wall[{i}]"), &w.min_m, &w.max_m, d)?;
         }
+        if let Some(site) = &self.site {
+            if d != 3 {
+                return Err(invalid(
+                    "site",
+                    "terrain, buildings and meshes need a 3-D scene (simulation.dimension = 3)",
+                ));
+            }
+            check_box("site", &site.min_m, &site.max_m, d)?;
+            if let Some(t) = &site.terrain {
+                self.exists("site.terrain.file", &t.file)?;
+                offset("site.terrain.offset_m", &t.offset_m)?;
+            }
+            for (i, m) in site.meshes.iter().enumerate() {
+                self.exists(&format!("site.mesh[{i}].file"), &m.file)?;
+                positive(&format!("site.mesh[{i}].scale"), m.scale)?;
+                offset(&format!("site.mesh[{i}].offset_m"), &m.offset_m)?;
+            }
+        }
         if let Some(par) = &self.parallel {
             if par.columns == Some(0) {
                 return Err(invalid("parallel.columns", "must be at least 1"));
@@ -620,6 +704,29 @@ impl Scene {
             }
         }
         Ok(())
+    }
+}
+
+impl Scene {
+    fn exists(&self, key: &str, file: &Path) -> Result<(), Invalid> {
+        let f = self.resolve(file);
+        if f.is_file() { Ok(()) } else { Err(invalid(key, format!("{} does not exist", f.display()))) }
+    }
+
+    /// An error found after parsing (setup: geometry read from other files, checks that
+    /// need the resolution), located at `key` in the scene file.
+    pub fn error_at(&self, key: &str, message: impl Into<String>) -> SceneError {
+        let text = std::fs::read_to_string(&self.path).unwrap_or_default();
+        let (line, column) = locate(&text, key).map(|s| line_column(&text, s.start)).unwrap_or((0, 0));
+        SceneError { file: self.path.clone(), line, column, key: key.to_string(), message: message.into() }
+    }
+}
+
+fn offset(key: &str, v: &Option<Vec<f64>>) -> Result<(), Invalid> {
+    match v {
+        Some(v) if v.len() != 3 => Err(invalid(key, format!("needs 3 coordinates, found {}", v.len()))),
+        Some(v) => finite_all(key, v),
+        None => Ok(()),
     }
 }
 

@@ -1,9 +1,18 @@
 //! From a scene to a ready solver: parameters, particles with global ids, domain box.
 
-use crate::scene::{InitialPressure, NegativePressure, PressureSolver, Scene, TimeStep, WallKind};
+use crate::scene::{
+    InitialPressure, NegativePressure, PressureSolver, Scene, SceneError, TimeStep, WallKind, WallsMode,
+};
+use eisph_geometry::Solid;
+use eisph_geometry::building::Building;
+use eisph_geometry::mesh::Mesh;
+use eisph_geometry::terrain::Terrain;
 use eisph_physics::PressureModel;
-use eisph_physics::geometry::{Aabb, Builder, GeometryError, wall_layers};
-use eisph_physics::{Params, Particles, Solver, TimeStepPolicy, Vector};
+use eisph_physics::boundary::{Growth, SiteWalls, WallSet, WallSource, dependency_reach};
+use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, wall_layers};
+use eisph_physics::neighbours::CellGrid;
+use eisph_physics::{Kind, Params, Particles, Solver, TimeStepPolicy, Vector};
+use std::sync::Arc;
 use thiserror::Error;
 
 #[derive(Debug, Error)]
@@ -15,6 +24,9 @@ pub enum SetupError {
         #[source]
         source: GeometryError,
     },
+    /// Geometry that only the resolution or other files show wrong, located in the scene.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
 }
 
 /// The solver parameters a scene asks for.
@@ -82,42 +94,212 @@ fn aabb<const D: usize>(min: &[f64], max: &[f64]) -> Aabb<D> {
     Aabb { min: vector(min), max: vector(max) }
 }
 
-/// Builds the particles of a scene: fluid blocks (minus obstacles), then walls, ids in
-/// scene order.
-pub fn particles<const D: usize>(scene: &Scene, params: &Params) -> Result<Particles<D>, SetupError> {
+/// The scene's analytic site ([`SiteWalls`]) with its solids, checked against the
+/// resolution: terrain heights from the ESRI grid (no NODATA under the site), buildings
+/// (walls at least as thick as the boundary), closed meshes. Ids start at `base`.
+pub fn site_walls(scene: &Scene, params: &Params, base: u64) -> Result<Option<SiteWalls>, SetupError> {
+    let Some(site) = &scene.site else { return Ok(None) };
     let dx = params.dx;
-    let layers = wall_layers(params.kernel(D).support(), dx);
-    let mut b = Builder::<D>::new(dx, layers);
-    let file = scene.path.display().to_string();
-    let geometry = |what: String| {
-        let file = file.clone();
-        move |source| SetupError::Geometry { file, what, source }
-    };
-    let obstacles: Vec<Aabb<D>> =
-        scene.walls.iter().filter(|w| w.kind == WallKind::Obstacle).map(|w| aabb(&w.min_m, &w.max_m)).collect();
-    for (i, f) in scene.fluid_blocks.iter().enumerate() {
-        b.fluid_block(&aabb(&f.min_m, &f.max_m), &obstacles).map_err(geometry(format!("fluid_block[{i}]")))?;
-    }
-    for (i, w) in scene.walls.iter().enumerate() {
-        let bx = aabb(&w.min_m, &w.max_m);
-        match w.kind {
-            WallKind::Tank => b.tank(&bx),
-            WallKind::Obstacle => b.obstacle(&bx, true),
+    let layers = wall_layers(params.kernel(3).support(), dx);
+    let err = |key: &str, m: String| SetupError::Scene(scene.error_at(key, m));
+    let mut solids: Vec<Arc<dyn Solid>> = Vec::new();
+    let (min, max) = ([site.min_m[0], site.min_m[1], site.min_m[2]], [site.max_m[0], site.max_m[1], site.max_m[2]]);
+    if let Some(t) = &site.terrain {
+        let file = scene.resolve(&t.file);
+        let mut terrain =
+            Terrain::load(&file).map_err(|e| err("site.terrain.file", format!("{}: {e}", file.display())))?;
+        if let Some(o) = &t.offset_m {
+            terrain = terrain.with_offset([o[0], o[1], o[2]]);
         }
-        .map_err(geometry(format!("wall[{i}]")))?;
+        if let Some(gap) = terrain.first_gap([min[0], min[1]], [max[0], max[1]]) {
+            return Err(err(
+                "site.terrain.file",
+                format!("{}: no ground height under the site (site.min_m–max_m): {gap}", file.display()),
+            ));
+        }
+        solids.push(Arc::new(terrain));
     }
-    Ok(b.finish())
+    // the kernel support a wall must cover: its boundary layers
+    let min_thickness = layers as f64 * dx;
+    for (i, b) in site.buildings.iter().enumerate() {
+        let building = Building::new(b, min_thickness)
+            .map_err(|e| err(&format!("site.building[{i}]"), format!("building[{i}]: {e}")))?;
+        solids.push(Arc::new(building));
+    }
+    for (i, m) in site.meshes.iter().enumerate() {
+        let file = scene.resolve(&m.file);
+        let key = format!("site.mesh[{i}].file");
+        let mesh = Mesh::load(&file).map_err(|e| err(&key, format!("{}: {e}", file.display())))?;
+        let o = m.offset_m.as_deref().unwrap_or(&[0.0; 3]);
+        solids.push(Arc::new(mesh.transformed(m.scale, [o[0], o[1], o[2]])));
+    }
+    Ok(Some(SiteWalls::new(solids, dx, layers, min, max, base)))
 }
 
-/// The bounding box of the scene's particles, one kernel support wider on every side.
-pub fn domain<const D: usize>(params: &Params, particles: &Particles<D>) -> Domain<D> {
+/// The scene's boundary particles as rules ([`WallSet`]): box walls in scene order, then
+/// the site; ids from `base` on, as if every one were made.
+pub fn wall_set<const D: usize>(scene: &Scene, params: &Params, base: u64) -> Result<WallSet<D>, SetupError> {
+    let dx = params.dx;
+    let layers = wall_layers(params.kernel(D).support(), dx);
+    let file = scene.path.display().to_string();
+    let mut next = base;
+    let mut set = WallSet::default();
+    for (i, w) in scene.walls.iter().enumerate() {
+        let bx = aabb(&w.min_m, &w.max_m);
+        let walls = match w.kind {
+            WallKind::Tank => BoxWalls::tank(&bx, dx, layers, next),
+            WallKind::Obstacle => BoxWalls::obstacle(&bx, true, dx, layers, next),
+        }
+        .map_err(|source| SetupError::Geometry { file: file.clone(), what: format!("wall[{i}]"), source })?;
+        next = walls.end_id();
+        set.sources.push(WallSource::Box(walls));
+    }
+    if let Some(site) = site_walls(scene, params, next)? {
+        set.sources.push(WallSource::Site(Arc::new(site)));
+    }
+    Ok(set)
+}
+
+/// The fluid particles of a scene: fluid blocks minus obstacles and minus the sites under
+/// the terrain (water fills the ground's hollows); a block reaching into a building, a
+/// mesh or beside the site is an error.
+pub fn fluid<const D: usize>(scene: &Scene, params: &Params, walls: &WallSet<D>) -> Result<Particles<D>, SetupError> {
+    let mut ps = Particles::default();
+    fluid_sites(scene, params, walls, |id, x| {
+        ps.push(eisph_physics::Particle {
+            id,
+            kind: Kind::Fluid,
+            pos: x,
+            vel: Vector::ZERO,
+            rho: 0.0,
+            p: 0.0,
+            parent: id,
+        })
+    })?;
+    Ok(ps)
+}
+
+/// Visits the fluid sites of the scene ([`fluid`]) with their ids, in id order, without
+/// storing them (`eisph check` counts scenes too large to build).
+pub fn fluid_sites<const D: usize>(
+    scene: &Scene,
+    params: &Params,
+    walls: &WallSet<D>,
+    mut visit: impl FnMut(u64, Vector<D>),
+) -> Result<(), SetupError> {
+    let dx = params.dx;
+    let file = scene.path.display().to_string();
+    let obstacles: Vec<Aabb<D>> =
+        scene.walls.iter().filter(|w| w.kind == WallKind::Obstacle).map(|w| aabb(&w.min_m, &w.max_m)).collect();
+    let site = walls.site();
+    let names = site_solid_keys(scene);
+    let terrain = scene.site.as_ref().is_some_and(|s| s.terrain.is_some());
+    let mut base = 0u64;
+    for (i, f) in scene.fluid_blocks.iter().enumerate() {
+        let mut wrong: Option<(Vector<D>, usize)> = None;
+        let bx = aabb::<D>(&f.min_m, &f.max_m);
+        let n = bx.lattice_dims(dx).map_err(|source| SetupError::Geometry {
+            file: file.clone(),
+            what: format!("fluid_block[{i}]"),
+            source,
+        })?;
+        for_sites(n, |li, k| {
+            let mut x = Vector::ZERO;
+            for a in 0..D {
+                x[a] = bx.min[a] + (k[a] as f64 + 0.5) * dx;
+            }
+            if obstacles.iter().any(|e| e.contains(x)) {
+                return;
+            }
+            if let Some(site) = site {
+                match site.solid_at([x[0], x[1], x[D - 1]]) {
+                    None => {}
+                    Some(0) if terrain => return,
+                    Some(k) => {
+                        wrong.get_or_insert((x, k));
+                        return;
+                    }
+                }
+            }
+            visit(base + li, x);
+        });
+        if let Some((x, k)) = wrong {
+            let what = names
+                .get(k)
+                .map_or("beside or below the site box (site.min_m–max_m)".to_string(), |n| format!("inside {n}"));
+            return Err(SetupError::Scene(scene.error_at(
+                &format!("fluid_block[{i}]"),
+                format!(
+                    "fluid_block[{i}] puts water {what}, at ({:.3}, {:.3}, {:.3}) m: water starts in open space only",
+                    x[0],
+                    x[1],
+                    x[D - 1]
+                ),
+            )));
+        }
+        base += n.iter().map(|&c| c as u64).product::<u64>();
+    }
+    Ok(())
+}
+
+/// Calls `f(linear index, lattice index)` for every index of `0..n`, axis 0 slowest.
+fn for_sites<const D: usize>(n: [i64; D], mut f: impl FnMut(u64, [i64; D])) {
+    if n.iter().any(|&c| c <= 0) {
+        return;
+    }
+    let mut k = [0i64; D];
+    let mut li = 0u64;
+    loop {
+        f(li, k);
+        li += 1;
+        let mut a = D;
+        loop {
+            if a == 0 {
+                return;
+            }
+            a -= 1;
+            k[a] += 1;
+            if k[a] < n[a] {
+                break;
+            }
+            k[a] = 0;
+        }
+    }
+}
+
+/// The scene keys of the site's solids, in [`site_walls`]' order.
+fn site_solid_keys(scene: &Scene) -> Vec<String> {
+    let Some(site) = &scene.site else { return Vec::new() };
+    let mut keys = Vec::new();
+    if site.terrain.is_some() {
+        keys.push("the terrain (site.terrain)".to_string());
+    }
+    for (i, b) in site.buildings.iter().enumerate() {
+        let name = b.name.as_deref().map(|n| format!(" `{n}`")).unwrap_or_default();
+        keys.push(format!("building{name} (site.building[{i}])"));
+    }
+    for i in 0..site.meshes.len() {
+        keys.push(format!("the mesh site.mesh[{i}]"));
+    }
+    keys
+}
+
+/// The box every particle of the scene can be in: the fluid's sites and every site the
+/// walls can make, one kernel support wider on every side.
+pub fn domain<const D: usize>(params: &Params, fluid: &Particles<D>, walls: &WallSet<D>) -> Domain<D> {
     let margin = params.kernel(D).support();
     let mut lo = Vector([f64::INFINITY; D]);
     let mut hi = Vector([f64::NEG_INFINITY; D]);
-    for x in &particles.pos {
+    for x in &fluid.pos {
         for k in 0..D {
             lo[k] = lo[k].min(x[k]);
             hi[k] = hi[k].max(x[k]);
+        }
+    }
+    if let Some((a, b)) = walls.site_extremes() {
+        for k in 0..D {
+            lo[k] = lo[k].min(a[k]);
+            hi[k] = hi[k].max(b[k]);
         }
     }
     for k in 0..D {
@@ -148,21 +330,73 @@ pub fn initial_pressure<const D: usize>(scene: &Scene, params: &Params, ps: &mut
 }
 
 /// What a run starts from, built once from a scene: the solver parameters, every particle
-/// with its initial pressure, and the domain box.
+/// made at the start with its initial pressure, the rules of all boundary particles, and
+/// the domain box.
 #[derive(Clone, Debug)]
 pub struct Setup<const D: usize> {
     pub params: Params,
     pub particles: Particles<D>,
+    pub walls: WallSet<D>,
+    /// Lazy walls: the tiles made so far (the start: those the water needs).
+    pub growth: Option<Growth>,
     pub domain: Domain<D>,
 }
 
-/// The scene's parameters, particles with their initial pressure, and domain box.
+impl<const D: usize> Setup<D> {
+    /// The global cell grid every rank cuts and every tile is a column of.
+    pub fn grid(&self) -> CellGrid<D> {
+        CellGrid::covering(Vector::ZERO, self.params.kernel(D).support(), self.domain.lo, self.domain.hi)
+    }
+
+    /// [`wall_reach`] of this setup.
+    pub fn wall_reach(&self, travel: f64) -> f64 {
+        wall_reach::<D>(&self.params, travel)
+    }
+}
+
+/// The distance from fluid within which lazy walls are made: what the fluid can read
+/// ([`dependency_reach`]) plus `travel`.
+pub fn wall_reach<const D: usize>(params: &Params, travel: f64) -> f64 {
+    let support = params.kernel(D).support();
+    dependency_reach(support, params.dx, wall_layers(support, params.dx), D) + travel
+}
+
+/// The scene's parameters, particles with their initial pressure, wall rules and domain
+/// box. Lazy walls: only the tiles within reach of the water are made.
 pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
     let params = params(scene);
-    let mut particles = particles::<D>(scene, &params)?;
-    initial_pressure(scene, &params, &mut particles);
-    let domain = domain(&params, &particles);
-    Ok(Setup { params, particles, domain })
+    let n_fluid_ids: u64 = fluid_ids(scene, &params);
+    let walls = wall_set::<D>(scene, &params, n_fluid_ids)?;
+    let mut particles = fluid::<D>(scene, &params, &walls)?;
+    let domain = domain(&params, &particles, &walls);
+    let mut setup = Setup { params, particles: Particles::default(), walls, growth: None, domain };
+    let grid = setup.grid();
+    match scene.simulation.walls {
+        WallsMode::Eager => setup.walls.generate_all(&grid, &mut particles),
+        WallsMode::Lazy => {
+            let mut growth = Growth::new(&grid, &setup.walls);
+            let reach = setup.wall_reach(setup.params.dx);
+            let fluid = particles.pos.clone();
+            let mask = growth.wanted(&grid, fluid.into_iter(), reach);
+            let tiles = growth.take_new(&mask);
+            setup.walls.generate_tiles(&grid, &tiles, &mut particles);
+            setup.growth = Some(growth);
+        }
+    }
+    initial_pressure(scene, &setup.params, &mut particles);
+    setup.particles = particles;
+    Ok(setup)
+}
+
+/// Ids the fluid blocks take (a lattice index per site of each block, in scene order).
+pub fn fluid_ids(scene: &Scene, params: &Params) -> u64 {
+    scene
+        .fluid_blocks
+        .iter()
+        .map(|f| {
+            (0..f.min_m.len()).map(|a| ((f.max_m[a] - f.min_m[a]) / params.dx).round().max(1.0) as u64).product::<u64>()
+        })
+        .sum()
 }
 
 /// A single-subdomain solver ready to step (tests and benchmarks; commands use

@@ -10,6 +10,8 @@
 //! Global ids are lattice indices, offset per primitive in scene order, so they do not
 //! depend on the decomposition.
 
+use crate::boundary::{Tile, tile_of};
+use crate::neighbours::CellGrid;
 use crate::particles::{Kind, Particle, Particles};
 use crate::vector::Vector;
 use thiserror::Error;
@@ -18,8 +20,6 @@ use thiserror::Error;
 pub enum GeometryError {
     #[error("box has min ≥ max on axis {axis} ({min} ≥ {max})")]
     EmptyBox { axis: usize, min: f64, max: f64 },
-    #[error("box edge {len} m on axis {axis} is not a whole number of particle spacings dx = {dx} m")]
-    NotLatticeAligned { axis: usize, len: f64, dx: f64 },
 }
 
 /// An axis-aligned box `[min, max]`.
@@ -34,21 +34,32 @@ impl<const D: usize> Aabb<D> {
         (0..D).all(|k| x[k] >= self.min[k] && x[k] <= self.max[k])
     }
 
-    /// Number of lattice cells of spacing `dx` along each axis, checking alignment.
-    fn lattice_dims(&self, dx: f64) -> Result<[i64; D], GeometryError> {
+    /// Number of lattice cells of spacing `dx` along each axis: n = round(len / dx), at
+    /// least 1. An edge that is not a whole number of spacings (SPHERIC Test 2's 1.228 m
+    /// column at dx = 0.02 m) keeps its min corner and moves its far face to min + n dx,
+    /// by at most dx/2 ([`Aabb::lattice_shift`] says how far; `eisph check` prints it).
+    pub fn lattice_dims(&self, dx: f64) -> Result<[i64; D], GeometryError> {
         let mut n = [0i64; D];
         for k in 0..D {
             let len = self.max[k] - self.min[k];
             if len <= 0.0 {
                 return Err(GeometryError::EmptyBox { axis: k, min: self.min[k], max: self.max[k] });
             }
-            let cells = (len / dx).round();
-            if (cells * dx - len).abs() > 1e-6 * dx.max(len) {
-                return Err(GeometryError::NotLatticeAligned { axis: k, len, dx });
-            }
-            n[k] = cells as i64;
+            n[k] = ((len / dx).round() as i64).max(1);
         }
         Ok(n)
+    }
+
+    /// How far the lattice rule moves the far face on each axis [m] (positive: outward).
+    pub fn lattice_shift(&self, dx: f64) -> [f64; D] {
+        let mut out = [0.0; D];
+        if let Ok(n) = self.lattice_dims(dx) {
+            for k in 0..D {
+                let moved = n[k] as f64 * dx - (self.max[k] - self.min[k]);
+                out[k] = if moved.abs() > 1e-6 * dx { moved } else { 0.0 };
+            }
+        }
+        out
     }
 }
 
@@ -124,24 +135,90 @@ impl<const D: usize> Builder<D> {
     /// A block of fluid filling `b`; `exclude` removes sites inside obstacles. Returns the
     /// number of particles made.
     pub fn fluid_block(&mut self, b: &Aabb<D>, exclude: &[Aabb<D>]) -> Result<usize, GeometryError> {
+        self.fluid_block_where(b, |x| !exclude.iter().any(|e| e.contains(x)))
+    }
+
+    /// A block of fluid filling the sites of `b` where `keep` holds (ids as if it held
+    /// everywhere).
+    pub fn fluid_block_where(&mut self, b: &Aabb<D>, keep: impl Fn(Vector<D>) -> bool) -> Result<usize, GeometryError> {
         let n = b.lattice_dims(self.dx)?;
         let before = self.particles.len();
         self.for_lattice([0; D], n, |s, id, k| {
             let x = s.site(b, k);
-            if !exclude.iter().any(|e| e.contains(x)) {
+            if keep(x) {
                 s.push(id, Kind::Fluid, x, id);
             }
         });
         Ok(self.particles.len() - before)
     }
 
+    /// The walls of a tank whose inner faces are `b` ([`BoxWalls::tank`]), all made now.
+    pub fn tank(&mut self, b: &Aabb<D>) -> Result<usize, GeometryError> {
+        let w = BoxWalls::tank(b, self.dx, self.layers, self.next_id)?;
+        self.add_walls(&w)
+    }
+
+    /// A solid obstacle filling `b` ([`BoxWalls::obstacle`]), all made now.
+    pub fn obstacle(&mut self, b: &Aabb<D>, on_floor: bool) -> Result<usize, GeometryError> {
+        let w = BoxWalls::obstacle(b, on_floor, self.dx, self.layers, self.next_id)?;
+        self.add_walls(&w)
+    }
+
+    /// Reserves the ids of `w` and makes all its particles.
+    fn add_walls(&mut self, w: &BoxWalls<D>) -> Result<usize, GeometryError> {
+        self.next_id = w.end_id();
+        let before = self.particles.len();
+        w.generate_all(&mut self.particles);
+        Ok(self.particles.len() - before)
+    }
+
+    /// The next free id (walls made later, or lazily, take theirs from here).
+    pub fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// Reserves `count` ids from [`Builder::next_id`].
+    pub fn reserve_ids(&mut self, count: u64) {
+        self.next_id += count;
+    }
+}
+
+/// Which rule a [`BoxWalls`] follows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum BoxRule {
+    /// Walls around the box, open at the top.
+    Tank,
+    /// The box is solid; `on_floor`: its bottom face rests on the floor and is no surface.
+    Obstacle { on_floor: bool },
+}
+
+/// The wall and dummy particles of a tank or an obstacle, kept as a rule over lattice
+/// indices so that any part of them can be made when it is needed, with the same ids.
+///
+/// Sites are x = b.min + (k + ½) dx for k in `lo..hi` (per axis); the id of site k is
+/// `base` + its linear index in `lo..hi` (axis 0 slowest), whether or not a particle is
+/// made there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoxWalls<const D: usize> {
+    rule: BoxRule,
+    b: Aabb<D>,
+    dx: f64,
+    layers: i64,
+    /// Lattice cells of the box per axis.
+    n: [i64; D],
+    lo: [i64; D],
+    hi: [i64; D],
+    base: u64,
+}
+
+impl<const D: usize> BoxWalls<D> {
     /// The walls of a tank whose inner faces are `b`: bottom and sides, open at the top
     /// (walls rise to `b.max` on the vertical axis), `layers` particles thick. The top row
     /// of each side wall is wall particles across its thickness: splashes over the rim
     /// land on a surface, not among dummies.
-    pub fn tank(&mut self, b: &Aabb<D>) -> Result<usize, GeometryError> {
-        let n = b.lattice_dims(self.dx)?;
-        let l = self.layers as i64;
+    pub fn tank(b: &Aabb<D>, dx: f64, layers: usize, base: u64) -> Result<Self, GeometryError> {
+        let n = b.lattice_dims(dx)?;
+        let l = layers as i64;
         let mut lo = [0i64; D];
         let mut hi = [0i64; D];
         for a in 0..D {
@@ -149,78 +226,153 @@ impl<const D: usize> Builder<D> {
             hi[a] = n[a] + l;
         }
         hi[D - 1] = n[D - 1]; // open top
-        let before = self.particles.len();
-        // Lattice index → id of the same site, to name parents: id = base + linear index.
-        let base = self.next_id;
-        let dims: Vec<i64> = (0..D).map(|a| hi[a] - lo[a]).collect();
-        let linear = |k: [i64; D]| -> u64 {
-            let mut l = 0i64;
-            for a in 0..D {
-                l = l * dims[a] + (k[a] - lo[a]);
-            }
-            l as u64
-        };
-        self.for_lattice(lo, hi, |s, id, k| {
-            // Chebyshev depth outside the interior box: 0 inside, 1 for the wall layer.
-            let depth = (0..D).map(|a| (-k[a]).max(k[a] - (n[a] - 1)).max(0)).max().unwrap_or(0);
-            if depth == 0 {
-                return;
-            }
-            let x = s.site(b, k);
-            // the top row of a side wall is its rim, a surface water can land on
-            let rim = k[D - 1] == n[D - 1] - 1;
-            if depth == 1 || rim {
-                s.push(id, Kind::Wall, x, id);
-            } else {
+        Ok(Self { rule: BoxRule::Tank, b: *b, dx, layers: l, n, lo, hi, base })
+    }
+
+    /// A solid obstacle filling `b`: its surface layer is wall, its inside dummies down to
+    /// the boundary thickness. With `on_floor` its bottom face rests on the tank floor, so
+    /// no wall layer is made there (the floor's own wall layer serves).
+    pub fn obstacle(b: &Aabb<D>, on_floor: bool, dx: f64, layers: usize, base: u64) -> Result<Self, GeometryError> {
+        let n = b.lattice_dims(dx)?;
+        Ok(Self { rule: BoxRule::Obstacle { on_floor }, b: *b, dx, layers: layers as i64, n, lo: [0; D], hi: n, base })
+    }
+
+    /// One past the last id of the box's lattice.
+    pub fn end_id(&self) -> u64 {
+        self.base + (0..D).map(|a| (self.hi[a] - self.lo[a]) as u64).product::<u64>()
+    }
+
+    /// The box of every particle this rule can make.
+    pub fn bounds(&self) -> Aabb<D> {
+        let mut out = Aabb { min: self.site(self.lo), max: self.site(self.hi) };
+        for a in 0..D {
+            out.min[a] -= 0.5 * self.dx;
+            out.max[a] -= 0.5 * self.dx;
+        }
+        out
+    }
+
+    fn site(&self, k: [i64; D]) -> Vector<D> {
+        let mut x = Vector::ZERO;
+        for a in 0..D {
+            x[a] = self.b.min[a] + (k[a] as f64 + 0.5) * self.dx;
+        }
+        x
+    }
+
+    /// The centres of the lowest and highest sites of the rule's lattice (both hold
+    /// particles: the lattice's corners are dummies or walls).
+    pub fn site_extremes(&self) -> (Vector<D>, Vector<D>) {
+        let mut last = self.hi;
+        for a in 0..D {
+            last[a] -= 1;
+        }
+        (self.site(self.lo), self.site(last))
+    }
+
+    fn id(&self, k: [i64; D]) -> u64 {
+        let mut l = 0u64;
+        for a in 0..D {
+            l = l * (self.hi[a] - self.lo[a]) as u64 + (k[a] - self.lo[a]) as u64;
+        }
+        self.base + l
+    }
+
+    /// The particle of site `k`, if the rule makes one there: its kind and its parent's
+    /// site (itself for wall particles).
+    fn classify(&self, k: [i64; D]) -> Option<(Kind, [i64; D])> {
+        let n = self.n;
+        match self.rule {
+            BoxRule::Tank => {
+                // Chebyshev depth outside the interior box: 0 inside, 1 for the wall layer.
+                let depth = (0..D).map(|a| (-k[a]).max(k[a] - (n[a] - 1)).max(0)).max().unwrap_or(0);
+                if depth == 0 {
+                    return None;
+                }
+                // the top row of a side wall is its rim, a surface water can land on
+                let rim = k[D - 1] == n[D - 1] - 1;
+                if depth == 1 || rim {
+                    return Some((Kind::Wall, k));
+                }
                 let mut pk = k;
                 for a in 0..D {
                     pk[a] = k[a].clamp(-1, n[a]);
                 }
-                s.push(id, Kind::Dummy, x, base + linear(pk));
+                Some((Kind::Dummy, pk))
             }
-        });
-        Ok(self.particles.len() - before)
-    }
-
-    /// A solid obstacle filling `b`: its surface layer is wall, its inside dummies down to
-    /// the boundary thickness. Its bottom face rests on the tank floor, so no wall layer is
-    /// made there (the floor's own wall layer serves).
-    pub fn obstacle(&mut self, b: &Aabb<D>, on_floor: bool) -> Result<usize, GeometryError> {
-        let n = b.lattice_dims(self.dx)?;
-        let l = self.layers as i64;
-        let before = self.particles.len();
-        let base = self.next_id;
-        let linear = |k: [i64; D]| -> u64 {
-            let mut li = 0i64;
-            for a in 0..D {
-                li = li * n[a] + k[a];
-            }
-            li as u64
-        };
-        // Distance to the nearest exposed face, per axis, in layers (1 = surface).
-        let depth_axis = |k: [i64; D], a: usize| -> i64 {
-            let from_low = k[a] + 1;
-            let from_high = n[a] - k[a];
-            if a == D - 1 && on_floor { from_high } else { from_low.min(from_high) }
-        };
-        self.for_lattice([0; D], n, |s, id, k| {
-            let (axis, depth) = (0..D).map(|a| (a, depth_axis(k, a))).min_by_key(|&(a, d)| (d, a)).unwrap_or((0, 1));
-            if depth > l {
-                return;
-            }
-            let x = s.site(b, k);
-            if depth == 1 {
-                s.push(id, Kind::Wall, x, id);
-            } else {
+            BoxRule::Obstacle { on_floor } => {
+                // Distance to the nearest exposed face, per axis, in layers (1 = surface).
+                let depth_axis = |a: usize| -> i64 {
+                    let from_low = k[a] + 1;
+                    let from_high = n[a] - k[a];
+                    if a == D - 1 && on_floor { from_high } else { from_low.min(from_high) }
+                };
+                let (axis, depth) = (0..D).map(|a| (a, depth_axis(a))).min_by_key(|&(a, d)| (d, a)).unwrap_or((0, 1));
+                if depth > self.layers {
+                    return None;
+                }
+                if depth == 1 {
+                    return Some((Kind::Wall, k));
+                }
                 // project onto the nearest exposed face along `axis`
                 let mut pk = k;
                 let from_low = k[axis] + 1;
                 let from_high = n[axis] - k[axis];
                 pk[axis] = if (axis == D - 1 && on_floor) || from_high <= from_low { n[axis] - 1 } else { 0 };
-                s.push(id, Kind::Dummy, x, base + linear(pk));
+                Some((Kind::Dummy, pk))
             }
-        });
-        Ok(self.particles.len() - before)
+        }
+    }
+
+    fn visit(&self, lo: [i64; D], hi: [i64; D], mut keep: impl FnMut(Vector<D>) -> bool, out: &mut Particles<D>) {
+        if (0..D).any(|a| hi[a] <= lo[a]) {
+            return;
+        }
+        let mut k = lo;
+        loop {
+            if let Some((kind, pk)) = self.classify(k) {
+                let x = self.site(k);
+                if keep(x) {
+                    let id = self.id(k);
+                    let parent = self.id(pk);
+                    out.push(Particle { id, kind, pos: x, vel: Vector::ZERO, rho: 0.0, p: 0.0, parent });
+                }
+            }
+            let mut a = D;
+            loop {
+                if a == 0 {
+                    return;
+                }
+                a -= 1;
+                k[a] += 1;
+                if k[a] < hi[a] {
+                    break;
+                }
+                k[a] = lo[a];
+            }
+        }
+    }
+
+    /// Makes every particle of the rule.
+    pub fn generate_all(&self, out: &mut Particles<D>) {
+        self.visit(self.lo, self.hi, |_| true, out);
+    }
+
+    /// Makes the particles whose position lies in the plan tile `tile` of `grid`
+    /// ([`crate::boundary::tile_of`]).
+    pub fn generate_tile(&self, grid: &CellGrid<D>, tile: Tile, out: &mut Particles<D>) {
+        let plan = if D == 3 { 2 } else { 1 };
+        let mut lo = self.lo;
+        let mut hi = self.hi;
+        for a in 0..plan {
+            // sites whose centre may fall in the tile, one spare on each side
+            let t0 = grid.origin()[a] + tile[a] as f64 * grid.edge();
+            let k0 = ((t0 - self.b.min[a]) / self.dx - 0.5).floor() as i64 - 1;
+            let k1 = ((t0 + grid.edge() - self.b.min[a]) / self.dx - 0.5).ceil() as i64 + 1;
+            lo[a] = lo[a].max(k0);
+            hi[a] = hi[a].min(k1);
+        }
+        self.visit(lo, hi, |x| tile_of(grid, x) == tile, out);
     }
 }
 
@@ -292,9 +444,15 @@ mod tests {
     }
 
     #[test]
-    fn misaligned_box_is_an_error() {
+    fn an_edge_off_the_lattice_rounds_to_the_nearest_whole_spacing() {
         let mut b = Builder::<2>::new(0.1, 3);
-        let e = b.fluid_block(&Aabb { min: Vector([0.0, 0.0]), max: Vector([0.35, 0.3]) }, &[]);
-        assert!(matches!(e, Err(GeometryError::NotLatticeAligned { axis: 0, .. })));
+        // 0.34 m = 3.4 spacings: 3 sites, the far face moves in by 0.04 m; 0.36 m: 4, out
+        let block = Aabb { min: Vector([0.0, 0.0]), max: Vector([0.34, 0.36]) };
+        assert_eq!(b.fluid_block(&block, &[]), Ok(12));
+        let shift = block.lattice_shift(0.1);
+        assert!((shift[0] + 0.04).abs() < 1e-12 && (shift[1] - 0.04).abs() < 1e-12, "{shift:?}");
+        let ps = b.finish();
+        assert!(ps.pos.iter().all(|x| x[0] < 0.3 && x[1] < 0.4), "sites stay on the lattice from min");
+        assert_eq!(Aabb { min: Vector([0.0, 0.0]), max: Vector([0.3, 0.2]) }.lattice_shift(0.1), [0.0, 0.0]);
     }
 }

@@ -8,6 +8,7 @@
 // Index loops over the D components of several vectors read more plainly than zips.
 #![allow(clippy::needless_range_loop)]
 
+pub mod boundary;
 pub mod error;
 pub mod exchange;
 pub mod geometry;

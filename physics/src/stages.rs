@@ -131,6 +131,10 @@ pub fn density<const D: usize>(c: &Constants, nb: &BlockNeighbours, kind: &[Kind
             out[li] = c.rho0;
             continue;
         }
+        if kind[i] == Kind::Wall && nb.of(li).is_empty() {
+            out[li] = c.rho0; // idle: no fluid near
+            continue;
+        }
         let xi = pos[i];
         let mut rho = self_term;
         for &j in nb.of(li) {
@@ -167,7 +171,8 @@ pub fn density_predict<const D: usize>(
                 for &j in nb.of(li) {
                     rho += c.mass * k.w((xi - pos[j as usize]).norm()); // [A12 eq. 9]
                 }
-                rho_out[li] = rho;
+                // an idle wall particle (no list: no fluid near) stays at rest density
+                rho_out[li] = if nb.of(li).is_empty() { c.rho0 } else { rho };
                 vel_out[li] = Vector::ZERO;
             }
             Kind::Fluid => {

@@ -30,6 +30,9 @@ pub struct Subdomain<const D: usize> {
     blocks: Vec<BlockNeighbours>,
     n_interior_blocks: usize,
     parent_index: Vec<u32>,
+    /// Per local cell: fluid in it or in a cell next to it. Wall particles of other cells
+    /// have no fluid within r_c: they are idle and get no neighbour list.
+    wet_cell: Vec<bool>,
     block_size: usize,
     parallel: bool,
     keys: Vec<u32>,
@@ -54,6 +57,7 @@ impl<const D: usize> Subdomain<D> {
             blocks: Vec::new(),
             n_interior_blocks: 0,
             parent_index: Vec::new(),
+            wet_cell: Vec::new(),
             block_size: DEFAULT_BLOCK_SIZE,
             parallel: true,
             keys: Vec::new(),
@@ -226,6 +230,7 @@ impl<const D: usize> Subdomain<D> {
     /// the dummy → wall links.
     pub fn build_lists(&mut self, support2: f64) {
         self.cells.rebuild(self.grid.n_cells(), &self.cell_of);
+        self.mark_wet_cells();
         self.rebuild_blocks(support2);
         self.link_dummies();
     }
@@ -251,15 +256,37 @@ impl<const D: usize> Subdomain<D> {
         (ranges, n_int)
     }
 
+    /// [`Subdomain::wet_cell`]: cells with fluid, then every cell next to one.
+    fn mark_wet_cells(&mut self) {
+        let n = self.grid.n_cells();
+        let (cells, kind) = (&self.cells, &self.particles.kind);
+        let has_fluid: Vec<bool> = (0..n).map(|c| cells.range(c).any(|i| kind[i] == Kind::Fluid)).collect();
+        let grid = &self.grid;
+        self.wet_cell.clear();
+        self.wet_cell.extend((0..n).map(|c| {
+            let mut wet = false;
+            grid.for_each_adjacent(grid.coords(c), |a| wet |= has_fluid[a]);
+            wet
+        }));
+    }
+
+    /// Owned wall particles with no fluid within r_c (idle: no list, no work).
+    pub fn n_idle_walls(&self) -> usize {
+        (0..self.n_owned)
+            .filter(|&i| self.particles.kind[i] == Kind::Wall && !self.wet_cell[self.cell_of[i] as usize])
+            .count()
+    }
+
     fn rebuild_blocks(&mut self, support2: f64) {
         let (ranges, n_int) = self.block_ranges();
         self.blocks.resize_with(ranges.len(), BlockNeighbours::default);
         self.n_interior_blocks = n_int;
-        let (grid, cells, cell_of, pos, kind) =
-            (&self.grid, &self.cells, &self.cell_of, &self.particles.pos, &self.particles.kind);
-        let build = |(b, r): (&mut BlockNeighbours, Range<usize>)| {
-            b.rebuild(r, grid, cells, cell_of, pos, support2, |i| kind[i] == Kind::Dummy)
-        };
+        let (grid, cells, cell_of, pos, kind, wet) =
+            (&self.grid, &self.cells, &self.cell_of, &self.particles.pos, &self.particles.kind, &self.wet_cell);
+        // dummies: no stage reads their neighbours; idle walls: no fluid to see
+        let idle = |i: usize| kind[i] == Kind::Dummy || (kind[i] == Kind::Wall && !wet[cell_of[i] as usize]);
+        let build =
+            |(b, r): (&mut BlockNeighbours, Range<usize>)| b.rebuild(r, grid, cells, cell_of, pos, support2, idle);
         if self.parallel {
             self.blocks.par_iter_mut().zip(ranges).for_each(build);
         } else {
