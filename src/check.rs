@@ -110,7 +110,7 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     // only on the grid's origin and edge, so any grid covering the walls will do.
     let (lo, hi) = walls.bounds().unwrap_or((Vector::ZERO, Vector::ZERO));
     let grid = CellGrid::covering(Vector::ZERO, kernel.support(), lo, hi);
-    let growth = Growth::new(&grid, &walls);
+    let growth = Growth::new(&grid, walls.bounds());
     let mut wet = vec![false; growth.n_tiles()];
     let (mut n_fluid, mut top, mut bottom) = (0usize, f64::NEG_INFINITY, f64::INFINITY);
     setup::fluid_sites(scene, &params, &walls, |_, x: Vector<D>| {
@@ -124,7 +124,8 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     let start = if lazy {
         let reach = setup::wall_reach::<D>(&params, params.dx);
         let mut g = growth.clone();
-        let tiles = g.take_new(&g.mask(&grid, &wet, reach));
+        let ahead = setup::WALL_TILES_AHEAD as f64 * grid.edge();
+        let tiles = g.take_new(&g.mask(&grid, &wet, reach + ahead));
         let c = walls.count(&grid, Some(&tiles));
         Some((c, tiles.len()))
     } else {

@@ -275,11 +275,12 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         self.growth.as_ref().map(|g| (g.made_tiles, g.n_tiles()))
     }
 
-    /// Lazy walls, after a step: every rank marks the tiles within reach of its fluid
-    /// (what the fluid can read, plus twice the distance the fastest particle covers in the
-    /// next step), the ranks OR their marks, and the tiles not made before are made — every
-    /// rank makes all of them, counts them, and keeps the particles it owns; then halo and
-    /// lists are rebuilt as after a rebalance. The fluid's state does not change.
+    /// Lazy walls, after a step: every rank marks the tiles holding its fluid, the ranks OR
+    /// their marks, and if a tile within reach (what the fluid can read, plus twice the
+    /// distance the fastest particle covers in the next step) is missing, every tile within
+    /// reach + [`setup::WALL_TILES_AHEAD`] tiles not made before is made — every rank makes all of
+    /// them, counts them, and keeps the particles it owns; then halo and lists are rebuilt
+    /// as after a rebalance. The fluid's state does not change.
     fn grow_walls(&mut self, stats: &StepStats) -> Result<(), RunError> {
         let Some(growth) = self.growth.as_mut() else { return Ok(()) };
         let start = Instant::now();
@@ -289,13 +290,13 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let ps = self.solver.particles();
         let n = self.solver.sub.n_owned();
         let fluid = (0..n).filter(|&i| ps.kind[i] == Kind::Fluid).map(|i| ps.pos[i]);
-        let mut mask = growth.wanted(&grid, fluid, reach);
+        let mut wet = growth.wet_bits(&grid, fluid);
         let comm = self.ex.comm();
         if comm.size() > 1 {
-            let bytes: Vec<u8> = mask.iter().flat_map(|w| w.to_le_bytes()).collect();
+            let bytes: Vec<u8> = wet.iter().flat_map(|w| w.to_le_bytes()).collect();
             let merged = match comm.gather(bytes)? {
                 Some(parts) => {
-                    let mut or = vec![0u64; mask.len()];
+                    let mut or = vec![0u64; wet.len()];
                     for p in &parts {
                         for (w, c) in or.iter_mut().zip(p.chunks_exact(8)) {
                             *w |= u64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
@@ -306,12 +307,12 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 None => Vec::new(),
             };
             let merged = comm.broadcast(merged)?;
-            if merged.len() != 8 * mask.len() {
-                return Err(RunError::Invariant("lazy walls: bad tile mask message".into()));
+            if merged.len() != 8 * wet.len() {
+                return Err(RunError::Invariant("lazy walls: bad tile message".into()));
             }
-            mask = merged.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+            wet = merged.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
         }
-        let tiles = growth.take_new(&mask);
+        let tiles = growth.grow(&grid, &wet, reach, setup::WALL_TILES_AHEAD as f64 * grid.edge());
         if tiles.is_empty() {
             return Ok(());
         }

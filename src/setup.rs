@@ -119,17 +119,24 @@ pub fn site_walls(scene: &Scene, params: &Params, base: u64) -> Result<Option<Si
         }
         solids.push(Arc::new(terrain));
     }
-    // the kernel support a wall must cover: its boundary layers
-    let min_thickness = layers as f64 * dx;
+    // the kernel support a wall must cover: its boundary layers (to a nanometre, so that
+    // 3 × 0.1 m is 0.3 m)
+    let min_thickness = (layers as f64 * dx * 1e9).round() / 1e9;
     for (i, b) in site.buildings.iter().enumerate() {
-        let building = Building::new(b, min_thickness)
-            .map_err(|e| err(&format!("site.building[{i}]"), format!("building[{i}]: {e}")))?;
+        let building = Building::new(b, min_thickness).map_err(|e| {
+            let message = e.to_string();
+            // the element the message begins with (`opening[2]`, `wall_thickness_m`), if any
+            let first = message.split([' ', ':']).next().unwrap_or("");
+            let element = !first.is_empty() && first.chars().all(|c| c.is_ascii_alphanumeric() || "_[]".contains(c));
+            let key = if element { format!("site.building[{i}].{first}") } else { format!("site.building[{i}]") };
+            err(&key, format!("building[{i}]: {message}"))
+        })?;
         solids.push(Arc::new(building));
     }
     for (i, m) in site.meshes.iter().enumerate() {
         let file = scene.resolve(&m.file);
         let key = format!("site.mesh[{i}].file");
-        let mesh = Mesh::load(&file).map_err(|e| err(&key, format!("{}: {e}", file.display())))?;
+        let mesh = Mesh::load(&file).map_err(|e| err(&key, e.to_string()))?;
         let o = m.offset_m.as_deref().unwrap_or(&[0.0; 3]);
         solids.push(Arc::new(mesh.transformed(m.scale, [o[0], o[1], o[2]])));
     }
@@ -354,6 +361,10 @@ impl<const D: usize> Setup<D> {
     }
 }
 
+/// Tiles lazy walls are made ahead of the reach the fluid needs, so that an advancing
+/// front rebuilds the halo and lists once every few tiles of travel, not at every step.
+pub const WALL_TILES_AHEAD: usize = 2;
+
 /// The distance from fluid within which lazy walls are made: what the fluid can read
 /// ([`dependency_reach`]) plus `travel`.
 pub fn wall_reach<const D: usize>(params: &Params, travel: f64) -> f64 {
@@ -374,11 +385,11 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
     match scene.simulation.walls {
         WallsMode::Eager => setup.walls.generate_all(&grid, &mut particles),
         WallsMode::Lazy => {
-            let mut growth = Growth::new(&grid, &setup.walls);
+            let mut growth = Growth::new(&grid, setup.walls.bounds());
             let reach = setup.wall_reach(setup.params.dx);
-            let fluid = particles.pos.clone();
-            let mask = growth.wanted(&grid, fluid.into_iter(), reach);
-            let tiles = growth.take_new(&mask);
+            let wet = growth.wet_bits(&grid, particles.pos.iter().copied());
+            let ahead = WALL_TILES_AHEAD as f64 * grid.edge();
+            let tiles = growth.grow(&grid, &wet, reach, ahead);
             setup.walls.generate_tiles(&grid, &tiles, &mut particles);
             setup.growth = Some(growth);
         }

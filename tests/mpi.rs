@@ -22,13 +22,17 @@ impl Drop for TempScene {
 }
 
 /// Writes `case` with `key=value` overrides beside the shipped cases (references resolve
-/// against the scene's folder) and returns its path.
+/// against the scene's folder) and returns its path. An override replaces the first line
+/// setting `key`; a key the case does not set goes into its `[simulation]` table.
 fn scene_file(case: &str, overrides: &[&str]) -> TempScene {
     let mut text = std::fs::read_to_string(common::root().join("cases").join(format!("{case}.toml"))).unwrap();
     for o in overrides {
         let (key, value) = o.split_once('=').unwrap();
-        let line = text.lines().find(|l| l.starts_with(&format!("{key} ="))).unwrap().to_string();
-        text = text.replacen(&line, &format!("{key} = {value}"), 1);
+        match text.lines().find(|l| l.starts_with(&format!("{key} ="))).map(str::to_string) {
+            Some(line) => text = text.replacen(&line, &format!("{key} = {value}"), 1),
+            // a key the case leaves at its default: a [simulation] key
+            None => text = text.replacen("[simulation]\n", &format!("[simulation]\n{key} = {value}\n"), 1),
+        }
     }
     // one file per call: tests run concurrently, and a scene rewritten while another
     // test's MPI processes read it gives those processes different particles
@@ -232,4 +236,51 @@ fn rebalanced_dam_break_2d_under_mpi() {
         println!("mpirun -np 2 {extra:?}: {moves} moves, bitwise identical to one in-process rank");
     }
     std::fs::remove_dir_all(&base).ok();
+}
+
+/// Lazy walls under MPI: site_flood_3d (its reservoir half as deep) on `mpirun -np 2`
+/// and dam_break_3d on `-np 3` give, after 300 steps, the fluid of one in-process rank with
+/// every wall made up front, bit for bit.
+#[test]
+fn lazy_walls_under_mpi_give_the_eager_fluid() {
+    for (case, np, overrides) in [
+        ("site_flood_3d", 2, vec!["max_m=[160.0, 160.0, 8.0]", "output_interval_s=100.0"]),
+        ("dam_break_3d", 3, vec!["output_interval_s=1.0"]),
+    ] {
+        let base = scratch(&format!("lazy-{case}"));
+        let mut eager_overrides = overrides.clone();
+        eager_overrides.push("walls=\"eager\"");
+        let eager_file = scene_file(case, &eager_overrides);
+        let scene = eisph::scene::Scene::load(&eager_file.0).unwrap();
+        let out = base.join("eager");
+        let opts = eisph::run::RunOptions { out: out.clone(), max_steps: Some(300), ..Default::default() };
+        eisph::run::run(&scene, &opts).unwrap();
+        let eager = common::final_fluid_state(&out);
+        let mut lazy_overrides = overrides.clone();
+        lazy_overrides.push("walls=\"lazy\"");
+        let lazy_file = scene_file(case, &lazy_overrides);
+        let out = base.join("lazy");
+        let text = mpirun_eisph(
+            np,
+            &["run", lazy_file.0.to_str().unwrap(), "--steps", "300", "--threads", "1", "--quiet"]
+                .into_iter()
+                .chain(["--expect-ranks", &np.to_string(), "--out", out.to_str().unwrap()])
+                .collect::<Vec<_>>(),
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["parallel"]["backend"], "mpi", "{text}");
+        assert_eq!(summary["walls"]["mode"], "lazy");
+        let lazy = common::final_fluid_state(&out);
+        assert_eq!(eager.id, lazy.id);
+        for ((name, a), (_, b)) in eager.bits.iter().zip(&lazy.bits) {
+            let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+            assert_eq!(differing, 0, "{case}: -np {np} lazy: {differing} fluid values of `{name}` differ from eager");
+        }
+        println!(
+            "{case}: mpirun -np {np} with lazy walls ({} wall + dummy particles) bitwise identical to eager in-process",
+            summary["walls"]["peak"]
+        );
+        std::fs::remove_dir_all(&base).ok();
+    }
 }

@@ -10,9 +10,9 @@
 //! Global ids are lattice indices, offset per primitive in scene order, so they do not
 //! depend on the decomposition.
 
-use crate::boundary::{Tile, tile_of};
 use crate::neighbours::CellGrid;
 use crate::particles::{Kind, Particle, Particles};
+use crate::tiles::{Tile, tile_of};
 use crate::vector::Vector;
 use thiserror::Error;
 
@@ -359,7 +359,7 @@ impl<const D: usize> BoxWalls<D> {
     }
 
     /// Makes the particles whose position lies in the plan tile `tile` of `grid`
-    /// ([`crate::boundary::tile_of`]).
+    /// ([`crate::tiles::tile_of`]).
     pub fn generate_tile(&self, grid: &CellGrid<D>, tile: Tile, out: &mut Particles<D>) {
         let plan = if D == 3 { 2 } else { 1 };
         let mut lo = self.lo;

@@ -19,9 +19,11 @@ pub mod neighbours;
 pub mod params;
 pub mod particles;
 pub mod probes;
+pub mod site;
 pub mod solver;
 pub mod stages;
 pub mod subdomain;
+pub mod tiles;
 pub mod vector;
 pub mod wcsph;
 

@@ -74,10 +74,15 @@ impl Split {
 /// full they are (`fill`: candidates over those of a full neighbourhood; dummies get no
 /// list). The shares were measured in traces of dam_break_3d at 300 k particles (README,
 /// "Ranks and threads"); the measured-time balancer refines the split from there.
-pub fn work_weight(kind: Kind, fill: f64) -> f64 {
+///
+/// A wall particle with no fluid within r_c is idle (no list, no stage works on it,
+/// `physics::subdomain`): it weighs what a dummy does, so the slice grid is spent where the
+/// water is, not on dry walls (DESIGN §7).
+pub fn work_weight(kind: Kind, fill: f64, idle: bool) -> f64 {
     const LISTS: f64 = 0.5;
     match kind {
         Kind::Fluid => 0.5 + LISTS * fill,
+        Kind::Wall if idle => 0.01,
         Kind::Wall => 0.28 + LISTS * fill,
         Kind::Dummy => 0.01,
     }
@@ -92,7 +97,7 @@ pub fn modelled_cost<const D: usize>(sub: &Subdomain<D>, full: f64) -> f64 {
     sub.blocks()
         .iter()
         .flat_map(|b| b.range().map(move |i| (i, b.of(i - b.range().start).len())))
-        .map(|(i, n)| work_weight(kind[i], n as f64 / full.max(1.0)))
+        .map(|(i, n)| work_weight(kind[i], n as f64 / full.max(1.0), n == 0))
         .sum()
 }
 
@@ -112,9 +117,19 @@ pub fn estimated_work<const D: usize>(particles: &Particles<D>, global: &CellGri
     let n_cells = global.n_cells();
     let cells: Vec<usize> = particles.pos.iter().map(|&x| global.cell_of(x)).collect();
     let mut count = vec![0usize; n_cells];
-    for &c in &cells {
+    let mut fluid = vec![false; n_cells];
+    for (&c, &k) in cells.iter().zip(&particles.kind) {
         count[c] += 1;
+        fluid[c] |= k == Kind::Fluid;
     }
+    // cells with fluid in or next to them: their wall particles are not idle
+    let wet: Vec<bool> = (0..n_cells)
+        .map(|c| {
+            let mut w = false;
+            global.for_each_adjacent(global.coords(c), |a| w |= fluid[a]);
+            w
+        })
+        .collect();
     let candidates: Vec<usize> = (0..n_cells)
         .map(|c| {
             let mut n = 0;
@@ -125,7 +140,7 @@ pub fn estimated_work<const D: usize>(particles: &Particles<D>, global: &CellGri
     let full = candidates.iter().copied().max().unwrap_or(1).max(1) as f64;
     let mut work = vec![0.0; n_cells];
     for (&c, &k) in cells.iter().zip(&particles.kind) {
-        work[c] += work_weight(k, candidates[c] as f64 / full);
+        work[c] += work_weight(k, candidates[c] as f64 / full, !wet[c]);
     }
     work
 }

@@ -93,6 +93,28 @@ pub fn final_state(out: &Path) -> State {
     State { id, bits }
 }
 
+/// [`final_state`] of the fluid particles only (runs whose walls were made lazily hold
+/// fewer wall particles but the same fluid).
+pub fn final_fluid_state(out: &Path) -> State {
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
+    files.sort();
+    let file = hdf5_pure::File::open(files.last().expect("a snapshot")).expect("hdf5");
+    let kind = file.dataset("kind").unwrap().read_u8().unwrap();
+    let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
+    let all = file.dataset("id").unwrap().read_u64().unwrap();
+    let id = keep.iter().map(|&i| all[i]).collect();
+    let bits = ["pos", "vel", "p", "rho"]
+        .iter()
+        .map(|k| {
+            let v = file.dataset(k).unwrap().read_f64().unwrap();
+            let per = v.len() / kind.len();
+            (k.to_string(), keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].iter().map(|x| x.to_bits())).collect())
+        })
+        .collect();
+    State { id, bits }
+}
+
 /// What the snapshots of a run show of its fluid, counted as a user's script would (each
 /// file read back, the walls taken from the scene's boxes, independently of the engine's
 /// own check in `eisph::containment`).

@@ -1,0 +1,213 @@
+//! Tiles: plan columns of the global cell grid (x in 2-D; x, y in 3-D; depth never
+//! split), the unit in which boundary particles are made ([`crate::boundary`]), and the
+//! record of which are made and which the water needs ([`Growth`]).
+
+use crate::neighbours::CellGrid;
+use crate::vector::Vector;
+
+/// A plan column of the global cell grid: its cell coordinates in x and (3-D) y.
+pub type Tile = [i64; 2];
+
+/// The tile of position `x` on `grid`.
+#[inline]
+pub fn tile_of<const D: usize>(grid: &CellGrid<D>, x: Vector<D>) -> Tile {
+    let g = grid.global_coords(x);
+    [g[0], if D == 3 { g[1] } else { 0 }]
+}
+
+/// The plan box `[lo, hi)` of a tile [m] (y is 0..0 in 2-D).
+pub(crate) fn tile_box<const D: usize>(grid: &CellGrid<D>, t: Tile) -> ([f64; 2], [f64; 2]) {
+    let (o, e) = (grid.origin(), grid.edge());
+    let y0 = if D == 3 { o[1] + t[1] as f64 * e } else { 0.0 };
+    ([o[0] + t[0] as f64 * e, y0], [o[0] + (t[0] + 1) as f64 * e, if D == 3 { y0 + e } else { 0.0 }])
+}
+
+/// The inclusive tile range covering the plan of box `lo..hi`.
+pub(crate) fn plan_tiles<const D: usize>(grid: &CellGrid<D>, lo: &[f64], hi: &[f64]) -> (Tile, Tile) {
+    let mut a = Vector::<D>::ZERO;
+    let mut b = Vector::<D>::ZERO;
+    for k in 0..D.min(2) {
+        a[k] = lo[k];
+        b[k] = hi[k];
+    }
+    (tile_of(grid, a), tile_of(grid, b))
+}
+/// Which tiles are made, and which the water now needs.
+///
+/// The tiles of interest are those of the wall set's plan box (`t0..=t1`); a bitset marks
+/// the made ones. [`Growth::wanted`] marks, on one rank, the tiles within `reach` of its
+/// fluid particles; the ranks OR their masks (any order gives the same mask) and
+/// [`Growth::take_new`] returns the tiles wanted and not yet made, in tile order.
+#[derive(Clone, Debug)]
+pub struct Growth {
+    t0: Tile,
+    dims: [usize; 2],
+    made: Vec<u64>,
+    /// Tiles made so far.
+    pub made_tiles: usize,
+}
+
+impl Growth {
+    /// Over the tiles of the plan box `bounds` (the wall set's, [`crate::boundary::WallSet::bounds`]).
+    pub fn new<const D: usize>(grid: &CellGrid<D>, bounds: Option<(Vector<D>, Vector<D>)>) -> Self {
+        let (t0, dims) = match bounds {
+            Some((lo, hi)) => {
+                let (t0, t1) = plan_tiles(grid, &lo.0, &hi.0);
+                (t0, [(t1[0] - t0[0] + 1) as usize, (t1[1] - t0[1] + 1) as usize])
+            }
+            None => ([0, 0], [0, 0]),
+        };
+        let words = (dims[0] * dims[1]).div_ceil(64);
+        Self { t0, dims, made: vec![0; words], made_tiles: 0 }
+    }
+
+    /// The first tile and the tile counts along x and y.
+    pub fn t0(&self) -> Tile {
+        self.t0
+    }
+
+    pub fn dims(&self) -> [usize; 2] {
+        self.dims
+    }
+
+    /// Number of tiles the wall set spans.
+    pub fn n_tiles(&self) -> usize {
+        self.dims[0] * self.dims[1]
+    }
+
+    /// The mask (bitset words) of tiles within `reach` [m] of any of `fluid` positions:
+    /// every tile at most ⌈reach / edge⌉ tiles from a tile holding fluid, in x and y.
+    pub fn wanted<const D: usize>(
+        &self,
+        grid: &CellGrid<D>,
+        fluid: impl Iterator<Item = Vector<D>>,
+        reach: f64,
+    ) -> Vec<u64> {
+        let mut wet = vec![false; self.n_tiles()];
+        for x in fluid {
+            self.mark(grid, &mut wet, x);
+        }
+        self.mask(grid, &wet, reach)
+    }
+
+    /// Marks the tile of fluid at `x` in `wet` (one flag per tile of the set; fluid beyond
+    /// the walls' box marks the nearest tile of it).
+    pub fn mark<const D: usize>(&self, grid: &CellGrid<D>, wet: &mut [bool], x: Vector<D>) {
+        if self.n_tiles() == 0 {
+            return;
+        }
+        let t = tile_of(grid, x);
+        let a = (t[0] - self.t0[0]).clamp(0, self.dims[0] as i64 - 1) as usize;
+        let b = (t[1] - self.t0[1]).clamp(0, self.dims[1] as i64 - 1) as usize;
+        wet[a * self.dims[1] + b] = true;
+    }
+
+    /// The mask of tiles within `reach` of the `wet` ones ([`Growth::mark`]).
+    pub fn mask<const D: usize>(&self, grid: &CellGrid<D>, wet: &[bool], reach: f64) -> Vec<u64> {
+        let n = self.n_tiles();
+        let m = (reach / grid.edge()).ceil().max(0.0) as usize;
+        // dilate by m tiles along x, then along y (Chebyshev square)
+        let dilate = |src: &[bool], axis: usize| -> Vec<bool> {
+            let mut dst = vec![false; n];
+            for a in 0..self.dims[0] {
+                for b in 0..self.dims[1] {
+                    if !src[a * self.dims[1] + b] {
+                        continue;
+                    }
+                    let (lo, hi) = if axis == 0 {
+                        (a.saturating_sub(m), (a + m).min(self.dims[0] - 1))
+                    } else {
+                        (b.saturating_sub(m), (b + m).min(self.dims[1] - 1))
+                    };
+                    for v in lo..=hi {
+                        let i = if axis == 0 { v * self.dims[1] + b } else { a * self.dims[1] + v };
+                        dst[i] = true;
+                    }
+                }
+            }
+            dst
+        };
+        let wide = dilate(&dilate(wet, 0), 1);
+        let mut mask = vec![0u64; self.made.len()];
+        for (i, &w) in wide.iter().enumerate() {
+            if w {
+                mask[i / 64] |= 1 << (i % 64);
+            }
+        }
+        mask
+    }
+
+    /// The wet tiles ([`Growth::mark`]) of `fluid` positions as a bitset, for the ranks to
+    /// OR together.
+    pub fn wet_bits<const D: usize>(&self, grid: &CellGrid<D>, fluid: impl Iterator<Item = Vector<D>>) -> Vec<u64> {
+        let mut wet = vec![false; self.n_tiles()];
+        for x in fluid {
+            self.mark(grid, &mut wet, x);
+        }
+        let mut bits = vec![0u64; self.made.len()];
+        for (i, _) in wet.iter().enumerate().filter(|(_, w)| **w) {
+            bits[i / 64] |= 1 << (i % 64);
+        }
+        bits
+    }
+
+    /// With every rank's wet tiles `wet_bits`: if a tile within `reach` of them is not
+    /// made, makes (marks and returns) every tile within `reach + ahead` not made before —
+    /// so that a front advancing steadily triggers a growth every `ahead` of travel, not
+    /// at every step. Empty when nothing within `reach` is missing.
+    pub fn grow<const D: usize>(&mut self, grid: &CellGrid<D>, wet_bits: &[u64], reach: f64, ahead: f64) -> Vec<Tile> {
+        let wet: Vec<bool> =
+            (0..self.n_tiles()).map(|i| wet_bits.get(i / 64).is_some_and(|w| w >> (i % 64) & 1 == 1)).collect();
+        let needed = self.mask(grid, &wet, reach);
+        if needed.iter().zip(&self.made).all(|(n, m)| n & !m == 0) {
+            return Vec::new();
+        }
+        let wide = self.mask(grid, &wet, reach + ahead);
+        self.take_new(&wide)
+    }
+
+    /// Marks the tiles of `mask` made and returns those not made before.
+    pub fn take_new(&mut self, mask: &[u64]) -> Vec<Tile> {
+        let mut out = Vec::new();
+        let (n, t0, dims) = (self.n_tiles(), self.t0, self.dims);
+        for (w, (&m, made)) in mask.iter().zip(self.made.iter_mut()).enumerate() {
+            let mut fresh = m & !*made;
+            *made |= m;
+            while fresh != 0 {
+                let bit = fresh.trailing_zeros() as usize;
+                fresh &= fresh - 1;
+                let i = w * 64 + bit;
+                if i < n {
+                    out.push([t0[0] + (i / dims[1]) as i64, t0[1] + (i % dims[1]) as i64]);
+                }
+            }
+        }
+        self.made_tiles += out.len();
+        out
+    }
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::boundary::{WallSet, WallSource};
+    use crate::geometry::{Aabb, BoxWalls};
+
+    #[test]
+    fn growth_marks_tiles_near_fluid_once() {
+        let dx = 0.1;
+        let tank = BoxWalls::tank(&Aabb { min: Vector([0.0, 0.0]), max: Vector([4.0, 1.0]) }, dx, 3, 0).unwrap();
+        let set = WallSet { sources: vec![WallSource::Box(tank)] };
+        let g = CellGrid::covering(Vector::ZERO, 0.28, Vector([-0.5, -0.5]), Vector([4.5, 1.5]));
+        let mut growth = Growth::new(&g, set.bounds());
+        let fluid = [Vector([0.05, 0.05]), Vector([0.3, 0.2])];
+        let mask = growth.wanted(&g, fluid.iter().copied(), 0.5);
+        let first = growth.take_new(&mask);
+        // tiles within ⌈0.5/0.28⌉ = 2 of tile 0 and tile 1: −2..=3, clipped to the box's tiles
+        let xs: Vec<i64> = first.iter().map(|t| t[0]).collect();
+        assert_eq!(xs, vec![-2, -1, 0, 1, 2, 3]);
+        assert!(growth.take_new(&mask).is_empty(), "made once");
+        let far = growth.wanted(&g, [Vector([2.0, 0.1])].into_iter(), 0.5);
+        let next: Vec<i64> = growth.take_new(&far).iter().map(|t| t[0]).collect();
+        assert_eq!(next, vec![5, 6, 7, 8, 9]);
+    }
+}
