@@ -472,6 +472,7 @@ mod tests {
             thickness: 0.03,
             tanks: vec![Aabb { min: Vector([0.0, 0.0]), max: Vector([0.73, 0.438]) }],
             obstacles: vec![Aabb { min: Vector([0.4, 0.0]), max: Vector([0.5, 0.1]) }],
+            site: None,
             domain: Domain { lo: Vector([-0.1, -0.1]), hi: Vector([0.83, 0.6]) },
         }
     }
@@ -482,7 +483,7 @@ mod tests {
         let scene = Scene::load(&path).expect("shipped case");
         let dx = scene.simulation.dx_m;
         let domain = Domain { lo: Vector([-1.0, -1.0]), hi: Vector([2.0, 2.0]) };
-        let walls = Walls::<2>::new(&scene, &crate::setup::params(&scene), domain);
+        let walls = Walls::<2>::new(&scene, &crate::setup::params(&scene), domain, None);
         let at = |x: f64, z: f64| walls.through_wall(Vector([x, z]));
         assert_eq!(at(0.1, 0.1), None);
         assert_eq!(at(-0.49 * dx, 0.1), None, "in front of the wall layer");

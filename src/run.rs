@@ -316,6 +316,48 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Progress {
     }
 }
 
+/// Lazy walls: one row per growth of the walls (`walls.csv`: step, time, wall + dummy
+/// particles, tiles made), from the start; counts are global, so every rank keeps the same
+/// rows and rank 0 writes them.
+#[derive(Default)]
+pub struct WallLog {
+    rows: Vec<(u64, f64, usize, usize)>,
+}
+
+impl WallLog {
+    fn record<C: Comm + ?Sized, const D: usize>(&mut self, run: &Run<'_, C, D>) {
+        let Some((tiles, _)) = run.wall_tiles() else { return };
+        let walls = run.counts.wall + run.counts.dummy;
+        if self.rows.last().is_none_or(|r| r.2 != walls) {
+            self.rows.push((run.solver.steps(), run.solver.time(), walls, tiles));
+        }
+    }
+
+    /// Writes `walls.csv` (lazy walls only).
+    pub fn write(&self, out: &Path) -> Result<(), OutputError> {
+        if self.rows.is_empty() {
+            return Ok(());
+        }
+        let mut text = String::from("step,time_s,wall_and_dummy_particles,tiles_made\n");
+        for (step, time, walls, tiles) in &self.rows {
+            text += &format!("{step},{time:.6},{walls},{tiles}\n");
+        }
+        write_atomic(&out.join("walls.csv"), text.as_bytes())
+    }
+}
+
+impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for WallLog {
+    fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        self.record(run);
+        Ok(())
+    }
+
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+        self.record(run);
+        Ok(Control::Continue)
+    }
+}
+
 /// The containment check of every `eisph run` ([`crate::containment`]): surveys each rank's fluid after each step,
 /// warns at the first particle through a wall (or stops the run with
 /// `[checks] walls = "error"`), and gives `summary.json` its [`Containment`].
@@ -388,10 +430,11 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let mut check = ContainmentCheck::new(scene, progress.bar.clone());
     let mut snapshots = Snapshots::new(scene, &opts.out, root, &run.solver)?;
     let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
+    let mut wall_log = WallLog::default();
     let started = Instant::now();
     run.advance_until(
         Stop { end_time: end, max_steps: opts.max_steps },
-        &mut [&mut check, &mut snapshots, &mut gauges, &mut progress],
+        &mut [&mut check, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
     )?;
     let wall = started.elapsed().as_secs_f64();
 
@@ -436,6 +479,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         write_chrome_trace(path, events).map_err(|source| OutputError::Io { path: path.clone(), source })?;
     }
     write_balance(&run.balancer, &opts.out, D)?;
+    wall_log.write(&opts.out)?;
     let gauges = gauges.gauges;
     if !gauges.is_empty() {
         gauges.write_plots(&opts.out)?;

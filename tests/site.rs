@@ -1,8 +1,8 @@
 //! Sites: terrain, buildings and meshes, with walls made lazily (DESIGN §7).
 //!
 //! - Lazy walls give the fluid of eager walls bit for bit after 300 steps, on one rank and
-//!   on several (dam_break_3d, and site_flood_3d with a shallower reservoir to keep the
-//!   suite short; MPI in tests/mpi.rs), while holding fewer wall particles.
+//!   on several (dam_break_2d, dam_break_3d, and site_flood_3d with a shallower reservoir to
+//!   keep the suite short; MPI in tests/mpi.rs), while holding fewer wall particles.
 //! - Still water in a building with two rooms joined by a door holds for 10 000 steps:
 //!   no fluid centre in a wall, pressure within 2 % of ρ0 g (H − z).
 //! - A surge floods a room through its door and never the closed room beside it.
@@ -116,6 +116,11 @@ fn lazy_equals_eager(name: &str, overrides: &[(&str, &str)], splits: &[usize]) {
 #[test]
 fn lazy_walls_give_the_eager_fluid_in_dam_break_3d() {
     lazy_equals_eager("dam_break_3d", &[("simulation.output_interval_s", "1.0")], &[1, 3]);
+}
+
+#[test]
+fn lazy_walls_give_the_eager_fluid_in_dam_break_2d() {
+    lazy_equals_eager("dam_break_2d", &[("simulation.output_interval_s", "1.0")], &[1, 2]);
 }
 
 #[test]

@@ -23,6 +23,8 @@ use std::sync::Arc;
 #[derive(Clone, Debug)]
 pub struct SiteWalls {
     solids: Vec<Arc<dyn Solid>>,
+    /// Each solid's plan box and top: nothing of it is outside (a quick reject).
+    reach: Vec<([f64; 2], [f64; 2], f64)>,
     dx: f64,
     layers: i64,
     wlo: [i64; 3],
@@ -57,7 +59,14 @@ impl SiteWalls {
         }
         let lo = [wlo[0] - l, wlo[1] - l, wlo[2] - l];
         let hi = [whi[0] + l, whi[1] + l, whi[2]];
-        Self { solids, dx, layers: l, wlo, whi, lo, hi, base }
+        let reach = solids
+            .iter()
+            .map(|s| {
+                let b = s.bounds();
+                ([b.min[0], b.min[1]], [b.max[0], b.max[1]], b.max[2])
+            })
+            .collect();
+        Self { solids, reach, dx, layers: l, wlo, whi, lo, hi, base }
     }
 
     /// One past the last id of the site's lattice.
@@ -79,7 +88,10 @@ impl SiteWalls {
             return (x[2] < self.whi[2] as f64 * self.dx).then_some(usize::MAX);
         }
         let mut out = Vec::new();
-        self.solids.iter().position(|s| {
+        self.solids.iter().zip(&self.reach).position(|(s, (lo, hi, top))| {
+            if x[0] < lo[0] || x[0] > hi[0] || x[1] < lo[1] || x[1] > hi[1] || x[2] >= *top {
+                return false;
+            }
             out.clear();
             s.column(x[0], x[1], &mut out);
             out.iter().any(|iv| x[2] >= iv.lo && x[2] < iv.hi)

@@ -489,8 +489,11 @@ mod tests {
         // same particles in every floor cell: the one under the water scans more candidates
         assert!(floor(2) > floor(8), "wet {} dry {}", floor(2), floor(8));
         assert_eq!(floor(8), floor(9), "dry cells alike");
-        assert!(work_weight(Kind::Dummy, 1.0) < work_weight(Kind::Wall, 0.0));
-        assert!(work_weight(Kind::Wall, 1.0) < work_weight(Kind::Fluid, 1.0));
+        assert!(work_weight(Kind::Dummy, 1.0, false) < work_weight(Kind::Wall, 0.0, false));
+        assert!(work_weight(Kind::Wall, 1.0, false) < work_weight(Kind::Fluid, 1.0, false));
+        // a dry wall cell is idle: it weighs what its dummies do
+        assert!(floor(8) < 0.1 * floor(2), "idle {} wet {}", floor(8), floor(2));
+        assert_eq!(work_weight(Kind::Wall, 1.0, true), work_weight(Kind::Dummy, 1.0, false));
         let slices = decompose(&ps, &global, Split { columns: 2, pieces: 1 }).unwrap();
         let share = |rank: usize| -> f64 {
             (0..global.n_cells()).filter(|&l| slices.owner(global.coords(l)) == rank).map(|l| work[l]).sum()
