@@ -56,6 +56,7 @@ print(f"lazy/eager: {l / e:.3f}")
 PY
 fi
 
+status=0
 if [[ " $RUNS " == *" site "* ]]; then
     for mode in lazy eager; do
         scene=$(variant site_flood_3d "$mode")
@@ -63,6 +64,7 @@ if [[ " $RUNS " == *" site "* ]]; then
         [[ -n ${END:-} ]] && extra=(--end-time "$END")
         "$bin" run "$scene" --out "$OUT/site-$mode" --quiet "${extra[@]}" > /dev/null
         echo "site_flood_3d, walls = $mode:"
-        "$PY" benches/site_report.py "$OUT/site-$mode"
+        "$PY" benches/site_report.py "$OUT/site-$mode" || { echo "site_flood_3d ($mode): FAILED the room checks"; status=1; }
     done
 fi
+exit $status

@@ -51,8 +51,11 @@ for name in sorted(f for f in os.listdir(folder) if f.endswith(".h5")):
         in_room |= (x > x0 - h) & (x < x1 + h) & (y > y0 - h) & (y < y1 + h)
     # a centre within a footprint, not in a room nor a doorway's reach, or in a slab
     doorways = ((x > 258) & (x < 268) & (y > 38) & (y < 52)) | ((x > 280) & (x < 290) & (y > 38) & (y < 52)) \
-        | ((x > 328) & (x < 338) & (y > 72) & (y < 86)) | ((x > 296) & (x < 306) & (y > 18) & (y < 28))
-    in_wall = int((in_roof_or_slab | (in_footprint & ~in_room & ~doorways)).sum())
+        | ((x > 328) & (x < 338) & (y > 72) & (y < 86)) | ((x > 290) & (x < 302) & (y > 18) & (y < 28))
+    walled = in_roof_or_slab | (in_footprint & ~in_room & ~doorways)
+    in_wall = int(walled.sum())
+    for p in pos[walled][:3]:
+        print(f"        in a wall at t = {t:.2f}: ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})")
     print(f"{t:7.2f} " + " ".join(f"{c:>22}" for c in counts) + f" {in_wall:>18}")
     if counts[3] > 0 or in_wall > 0:
         bad = True

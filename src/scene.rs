@@ -642,6 +642,12 @@ impl Scene {
                 ));
             }
             check_box("site", &site.min_m, &site.max_m, d)?;
+            if let Some(i) = self.walls.iter().position(|w| w.kind == WallKind::Tank) {
+                return Err(invalid(
+                    format!("wall[{i}].type"),
+                    "a scene with a [site] has no tank: the site box is the basin (solid beside and below it)",
+                ));
+            }
             if let Some(t) = &site.terrain {
                 self.exists("site.terrain.file", &t.file)?;
                 offset("site.terrain.offset_m", &t.offset_m)?;

@@ -9,7 +9,7 @@ use eisph_geometry::mesh::Mesh;
 use eisph_geometry::terrain::Terrain;
 use eisph_physics::PressureModel;
 use eisph_physics::boundary::{Growth, SiteWalls, WallSet, WallSource, dependency_reach};
-use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, wall_layers};
+use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, for_each_index, wall_layers};
 use eisph_physics::neighbours::CellGrid;
 use eisph_physics::{Kind, Params, Particles, Solver, TimeStepPolicy, Vector};
 use std::sync::Arc;
@@ -210,7 +210,10 @@ pub fn fluid_sites<const D: usize>(
             what: format!("fluid_block[{i}]"),
             source,
         })?;
-        for_sites(n, |li, k| {
+        let mut li = 0u64;
+        for_each_index([0; D], n, |k| {
+            li += 1;
+            let li = li - 1;
             let mut x = Vector::ZERO;
             for a in 0..D {
                 x[a] = bx.min[a] + (k[a] as f64 + 0.5) * dx;
@@ -247,31 +250,6 @@ pub fn fluid_sites<const D: usize>(
         base += n.iter().map(|&c| c as u64).product::<u64>();
     }
     Ok(())
-}
-
-/// Calls `f(linear index, lattice index)` for every index of `0..n`, axis 0 slowest.
-fn for_sites<const D: usize>(n: [i64; D], mut f: impl FnMut(u64, [i64; D])) {
-    if n.iter().any(|&c| c <= 0) {
-        return;
-    }
-    let mut k = [0i64; D];
-    let mut li = 0u64;
-    loop {
-        f(li, k);
-        li += 1;
-        let mut a = D;
-        loop {
-            if a == 0 {
-                return;
-            }
-            a -= 1;
-            k[a] += 1;
-            if k[a] < n[a] {
-                break;
-            }
-            k[a] = 0;
-        }
-    }
 }
 
 /// The scene keys of the site's solids, in [`site_walls`]' order.

@@ -416,3 +416,42 @@ head_m = 0.8
     refused(&dir, &wall, &["fluid_block[0]", "inside building (site.building[0])", "water_in_wall.toml:"]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `eisph check` counts a site without building it: lazy walls at the start against every
+/// tile, and site_flood_3d at the seed paper's 0.3 m (tens of millions of particles).
+#[test]
+fn check_counts_the_site_at_full_resolution_without_building_it() {
+    let check = |extra: &[&str]| -> String {
+        let o = Command::new(env!("CARGO_BIN_EXE_eisph"))
+            .args(["check", "cases/site_flood_3d.toml"])
+            .args(extra)
+            .current_dir(common::root())
+            .output()
+            .expect("eisph runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // "walls        lazy: A wall + dummy particles in … tiles at the start (…); B if every tile were made"
+    let lazy = |text: &str| -> (usize, usize) {
+        let line = text.lines().find(|l| l.starts_with("walls")).expect("a walls line");
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let at_start = words[2].parse().expect("count at the start");
+        let every = words[words.iter().position(|w| *w == "if").expect("if every tile") - 1].parse().expect("count");
+        (at_start, every)
+    };
+    let coarse = check(&[]);
+    let (start, every) = lazy(&coarse);
+    assert!(start > 0 && 3 * start < every + every / 10, "{coarse}");
+    let fine = check(&["--dx", "0.3"]);
+    let total: usize = fine
+        .lines()
+        .find(|l| l.starts_with("particles"))
+        .and_then(|l| l.split(", ").last())
+        .and_then(|w| w.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .expect("a total");
+    let (start, every) = lazy(&fine);
+    println!("site_flood_3d at 0.3 m: {total} particles at the start, walls {start} of {every}");
+    assert!(total > 15_000_000, "{fine}");
+    assert!(10 * start < 3 * every, "lazy walls at the start {start} of {every}: {fine}");
+}

@@ -193,23 +193,9 @@ mod tests {
     use super::*;
     use crate::geometry::Aabb;
     use crate::particles::Kind;
-    use eisph_geometry::{Bounds, Interval, Solid};
+    use crate::site::tests::SolidBox;
+    use eisph_geometry::{Bounds, Solid};
     use std::collections::HashMap;
-
-    /// An axis-aligned solid box, the oracle's shape.
-    #[derive(Debug)]
-    struct SolidBox(Bounds);
-    impl Solid for SolidBox {
-        fn column(&self, x: f64, y: f64, out: &mut Vec<Interval>) {
-            let b = &self.0;
-            if x >= b.min[0] && x < b.max[0] && y >= b.min[1] && y < b.max[1] {
-                out.push(Interval { lo: b.min[2], hi: b.max[2] });
-            }
-        }
-        fn bounds(&self) -> Bounds {
-            self.0
-        }
-    }
 
     fn by_id(ps: &Particles<3>) -> HashMap<u64, (Kind, [f64; 3], u64)> {
         (0..ps.len()).map(|i| (ps.id[i], (ps.kind[i], ps.pos[i].0, ps.parent[i]))).collect()

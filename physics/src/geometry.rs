@@ -63,6 +63,29 @@ impl<const D: usize> Aabb<D> {
     }
 }
 
+/// Calls `f` for every lattice index in `lo..hi` (per axis, exclusive), axis 0 slowest.
+pub fn for_each_index<const D: usize>(lo: [i64; D], hi: [i64; D], mut f: impl FnMut([i64; D])) {
+    if (0..D).any(|a| hi[a] <= lo[a]) {
+        return;
+    }
+    let mut k = lo;
+    loop {
+        f(k);
+        let mut a = D;
+        loop {
+            if a == 0 {
+                return;
+            }
+            a -= 1;
+            k[a] += 1;
+            if k[a] < hi[a] {
+                break;
+            }
+            k[a] = lo[a];
+        }
+    }
+}
+
 /// Number of boundary layers (one wall layer plus dummies) needed so that a wall particle
 /// at dx/2 behind the face has full kernel support: layers at k·dx behind it for k·dx < r_c.
 pub fn wall_layers(support: f64, dx: f64) -> usize {
@@ -99,33 +122,13 @@ impl<const D: usize> Builder<D> {
     /// (axis 0 slowest), handing out one id per index whether or not `keep` accepts it, so
     /// that ids are pure lattice indices.
     fn for_lattice(&mut self, lo: [i64; D], hi: [i64; D], mut visit: impl FnMut(&mut Self, u64, [i64; D])) {
-        if (0..D).any(|a| hi[a] <= lo[a]) {
-            return;
-        }
-        let base = self.next_id;
-        let mut count: u64 = 1;
-        for a in 0..D {
-            count *= (hi[a] - lo[a]) as u64;
-        }
+        let count: u64 = (0..D).map(|a| (hi[a] - lo[a]).max(0) as u64).product();
+        let mut id = self.next_id;
         self.next_id += count;
-        let mut at = lo;
-        let mut id = base;
-        loop {
-            visit(self, id, at);
+        for_each_index(lo, hi, |k| {
+            visit(self, id, k);
             id += 1;
-            let mut a = D;
-            loop {
-                if a == 0 {
-                    return;
-                }
-                a -= 1;
-                at[a] += 1;
-                if at[a] < hi[a] {
-                    break;
-                }
-                at[a] = lo[a];
-            }
-        }
+        });
     }
 
     fn push(&mut self, id: u64, kind: Kind, pos: Vector<D>, parent: u64) {
@@ -325,32 +328,15 @@ impl<const D: usize> BoxWalls<D> {
     }
 
     fn visit(&self, lo: [i64; D], hi: [i64; D], mut keep: impl FnMut(Vector<D>) -> bool, out: &mut Particles<D>) {
-        if (0..D).any(|a| hi[a] <= lo[a]) {
-            return;
-        }
-        let mut k = lo;
-        loop {
+        for_each_index(lo, hi, |k| {
             if let Some((kind, pk)) = self.classify(k) {
                 let x = self.site(k);
                 if keep(x) {
-                    let id = self.id(k);
-                    let parent = self.id(pk);
+                    let (id, parent) = (self.id(k), self.id(pk));
                     out.push(Particle { id, kind, pos: x, vel: Vector::ZERO, rho: 0.0, p: 0.0, parent });
                 }
             }
-            let mut a = D;
-            loop {
-                if a == 0 {
-                    return;
-                }
-                a -= 1;
-                k[a] += 1;
-                if k[a] < hi[a] {
-                    break;
-                }
-                k[a] = lo[a];
-            }
-        }
+        });
     }
 
     /// Makes every particle of the rule.

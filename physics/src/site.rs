@@ -371,7 +371,7 @@ fn parent_offsets(m: i64) -> Vec<[i64; 3]> {
     v
 }
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::geometry::{Aabb, BoxWalls};
     use eisph_geometry::Bounds;
@@ -379,7 +379,7 @@ mod tests {
 
     /// An axis-aligned solid box, the oracle's shape.
     #[derive(Debug)]
-    struct SolidBox(Bounds);
+    pub(crate) struct SolidBox(pub(crate) Bounds);
     impl Solid for SolidBox {
         fn column(&self, x: f64, y: f64, out: &mut Vec<Interval>) {
             let b = &self.0;
