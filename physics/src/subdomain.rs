@@ -296,7 +296,10 @@ impl<const D: usize> Subdomain<D> {
 
     /// Finds, for each owned dummy, its parent wall particle among the adjacent cells
     /// (binary search by id: cells are sorted by id). The parent is at most two spacings
-    /// away per axis, inside the adjacent cells, owned or in the halo.
+    /// away per axis, inside the adjacent cells, owned or in the halo. With lazy walls a
+    /// dummy at the edge of the made tiles may have its parent in a tile not made yet: it
+    /// links to itself and keeps p = 0 until that tile is made; no fluid reads it (any fluid
+    /// within r_c of it has the parent within reach, `physics::boundary`).
     fn link_dummies(&mut self) {
         let (grid, cells, cell_of) = (&self.grid, &self.cells, &self.cell_of);
         let ps = &self.particles;
@@ -315,7 +318,6 @@ impl<const D: usize> Subdomain<D> {
                     }
                 }
             });
-            debug_assert!(found.is_some(), "dummy {} lost its wall particle {}", ps.id[i], want);
             found.unwrap_or(i as u32)
         };
         self.parent_index.par_extend((0..self.n_owned).into_par_iter().map(find));
