@@ -104,7 +104,7 @@ pub fn report(scene: &Scene) -> Result<String, SetupError> {
 
 fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     let params = setup::params(scene);
-    let walls = setup::wall_set::<D>(scene, &params, setup::fluid_ids(scene, &params))?;
+    let walls = setup::wall_set::<D>(scene, &params, setup::fluid_ids::<D>(scene, &params))?;
     let kernel = params.kernel(D);
     // Counted, not built: a site at full resolution may not fit in memory. Tiles depend
     // only on the grid's origin and edge, so any grid covering the walls will do.

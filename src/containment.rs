@@ -163,6 +163,11 @@ impl<const D: usize> Walls<D> {
     /// wall is thick: there it came over the rim (a centre crossing the wall would have
     /// been inside it, checked every step, first).
     pub fn locate(&self, x: Vector<D>) -> Place {
+        self.locate_with(x, &mut Vec::new())
+    }
+
+    /// [`Self::locate`] with the scratch the site's point queries reuse.
+    fn locate_with(&self, x: Vector<D>, scratch: &mut Vec<eisph_geometry::Interval>) -> Place {
         let mut nearest: Option<(f64, Face)> = None;
         let mut beyond = false;
         for (tank, b) in self.tanks.iter().enumerate() {
@@ -210,7 +215,7 @@ impl<const D: usize> Walls<D> {
         if deepest.is_none()
             && let Some(site) = &self.site
         {
-            let depth = site.depth_inside([x[0], x[1], x[D - 1]], 2.0 * self.thickness);
+            let depth = site.depth_inside([x[0], x[1], x[D - 1]], 2.0 * self.thickness, scratch);
             if depth > 0.0 {
                 deepest = Some((depth, Face::Site));
             }
@@ -242,6 +247,7 @@ impl<const D: usize> Walls<D> {
     /// positions are left to the solver's own check.
     pub fn survey(&self, ps: &Particles<D>, n: usize) -> Survey {
         let mut s = Survey::default();
+        let mut scratch = Vec::new();
         for i in 0..n {
             let x = ps.pos[i];
             if ps.kind[i] != Kind::Fluid || !x.is_finite() {
@@ -251,7 +257,7 @@ impl<const D: usize> Walls<D> {
                 s.outside += 1;
                 s.ids_outside.push(ps.id[i]);
             }
-            let (depth, face) = match self.locate(x) {
+            let (depth, face) = match self.locate_with(x, &mut scratch) {
                 Place::Inside => continue,
                 Place::Beyond => {
                     s.over += 1;

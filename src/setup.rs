@@ -6,10 +6,10 @@ use crate::scene::{
 use eisph_geometry::Solid;
 use eisph_geometry::building::Building;
 use eisph_geometry::mesh::Mesh;
-use eisph_geometry::terrain::Terrain;
+use eisph_geometry::terrain::{Terrain, TerrainError};
 use eisph_physics::PressureModel;
 use eisph_physics::boundary::{Growth, SiteWalls, WallSet, WallSource, dependency_reach};
-use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, for_each_index, wall_layers};
+use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, block_sites, wall_layers};
 use eisph_physics::neighbours::CellGrid;
 use eisph_physics::{Kind, Params, Particles, Solver, TimeStepPolicy, Vector};
 use std::sync::Arc;
@@ -106,8 +106,10 @@ pub fn site_walls(scene: &Scene, params: &Params, base: u64) -> Result<Option<Si
     let (min, max) = ([site.min_m[0], site.min_m[1], site.min_m[2]], [site.max_m[0], site.max_m[1], site.max_m[2]]);
     if let Some(t) = &site.terrain {
         let file = scene.resolve(&t.file);
-        let mut terrain =
-            Terrain::load(&file).map_err(|e| err("site.terrain.file", format!("{}: {e}", file.display())))?;
+        let mut terrain = Terrain::load(&file).map_err(|e| match e {
+            TerrainError::Io { .. } => err("site.terrain.file", e.to_string()),
+            e => err("site.terrain.file", format!("{}: {e}", file.display())),
+        })?;
         if let Some(o) = &t.offset_m {
             terrain = terrain.with_offset([o[0], o[1], o[2]]);
         }
@@ -204,25 +206,14 @@ pub fn fluid_sites<const D: usize>(
     let mut base = 0u64;
     for (i, f) in scene.fluid_blocks.iter().enumerate() {
         let mut wrong: Option<(Vector<D>, usize)> = None;
+        let mut scratch = Vec::new();
         let bx = aabb::<D>(&f.min_m, &f.max_m);
-        let n = bx.lattice_dims(dx).map_err(|source| SetupError::Geometry {
-            file: file.clone(),
-            what: format!("fluid_block[{i}]"),
-            source,
-        })?;
-        let mut li = 0u64;
-        for_each_index([0; D], n, |k| {
-            li += 1;
-            let li = li - 1;
-            let mut x = Vector::ZERO;
-            for a in 0..D {
-                x[a] = bx.min[a] + (k[a] as f64 + 0.5) * dx;
-            }
+        let sites = block_sites(&bx, dx, |li, x| {
             if obstacles.iter().any(|e| e.contains(x)) {
                 return;
             }
             if let Some(site) = site {
-                match site.solid_at([x[0], x[1], x[D - 1]]) {
+                match site.solid_at([x[0], x[1], x[D - 1]], &mut scratch) {
                     None => {}
                     Some(0) if terrain => return,
                     Some(k) => {
@@ -232,7 +223,12 @@ pub fn fluid_sites<const D: usize>(
                 }
             }
             visit(base + li, x);
-        });
+        })
+        .map_err(|source| SetupError::Geometry {
+            file: file.clone(),
+            what: format!("fluid_block[{i}]"),
+            source,
+        })?;
         if let Some((x, k)) = wrong {
             let what = names
                 .get(k)
@@ -247,7 +243,7 @@ pub fn fluid_sites<const D: usize>(
                 ),
             )));
         }
-        base += n.iter().map(|&c| c as u64).product::<u64>();
+        base += sites;
     }
     Ok(())
 }
@@ -354,7 +350,7 @@ pub fn wall_reach<const D: usize>(params: &Params, travel: f64) -> f64 {
 /// box. Lazy walls: only the tiles within reach of the water are made.
 pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
     let params = params(scene);
-    let n_fluid_ids: u64 = fluid_ids(scene, &params);
+    let n_fluid_ids: u64 = fluid_ids::<D>(scene, &params);
     let walls = wall_set::<D>(scene, &params, n_fluid_ids)?;
     let mut particles = fluid::<D>(scene, &params, &walls)?;
     let domain = domain(&params, &particles, &walls);
@@ -378,14 +374,11 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
 }
 
 /// Ids the fluid blocks take (a lattice index per site of each block, in scene order).
-pub fn fluid_ids(scene: &Scene, params: &Params) -> u64 {
-    scene
-        .fluid_blocks
-        .iter()
-        .map(|f| {
-            (0..f.min_m.len()).map(|a| ((f.max_m[a] - f.min_m[a]) / params.dx).round().max(1.0) as u64).product::<u64>()
-        })
-        .sum()
+pub fn fluid_ids<const D: usize>(scene: &Scene, params: &Params) -> u64 {
+    let sites = |f: &crate::scene::FluidBlock| {
+        aabb::<D>(&f.min_m, &f.max_m).lattice_dims(params.dx).map_or(0, |n| n.iter().map(|&c| c as u64).product())
+    };
+    scene.fluid_blocks.iter().map(sites).sum()
 }
 
 /// A single-subdomain solver ready to step (tests and benchmarks; commands use

@@ -12,45 +12,11 @@
 
 mod common;
 
+use common::{Fluid, read_fluid, snapshots};
 use eisph::run::{RunOptions, Summary, run};
 use eisph::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-/// Fluid particles of a snapshot: ids, and positions, velocities, pressures as bits.
-struct Fluid {
-    id: Vec<u64>,
-    pos: Vec<[f64; 3]>,
-    bits: Vec<(String, Vec<u64>)>,
-    finite: bool,
-}
-
-fn read_fluid(file: &Path) -> Fluid {
-    let f = hdf5_pure::File::open(file).expect("hdf5");
-    let kind = f.dataset("kind").unwrap().read_u8().unwrap();
-    let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
-    let all_id = f.dataset("id").unwrap().read_u64().unwrap();
-    let mut out =
-        Fluid { id: keep.iter().map(|&i| all_id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
-    for name in ["pos", "vel", "p", "rho"] {
-        let v = f.dataset(name).unwrap().read_f64().unwrap();
-        let per = v.len() / kind.len();
-        let mine: Vec<f64> = keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].to_vec()).collect();
-        out.finite &= mine.iter().all(|x| x.is_finite());
-        if name == "pos" {
-            out.pos = mine.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        }
-        out.bits.push((name.to_string(), mine.into_iter().map(f64::to_bits).collect()));
-    }
-    out
-}
-
-fn snapshots(out: &Path) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> =
-        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.unwrap().path()).collect();
-    files.sort();
-    files
-}
 
 fn scratch(tag: &str) -> PathBuf {
     let out = std::env::temp_dir().join(format!("eisph-site-{tag}-{}", std::process::id()));
@@ -306,6 +272,20 @@ fn a_surge_floods_a_room_through_its_door_and_never_the_closed_room() {
         assert_eq!(fluid.id.len(), n0, "{}: fluid conserved", f.display());
         assert!(fluid.finite);
         assert_eq!(count(&fluid, &landward), 0, "{}: water in the closed room", f.display());
+        // past a wall's particle layer (dx/2 into the solid): in the building's walls, slab
+        // or roof (its footprint below the roof top, outside the rooms and the doorway),
+        // or below the site's floor
+        let half = 0.025;
+        let open = [seaward, landward, ([1.4, 0.35, 0.15], [1.55, 0.65, 0.5])];
+        let in_wall = fluid
+            .pos
+            .iter()
+            .filter(|x| {
+                let in_building = in_any(**x, &[([1.4, 0.1, 0.0], [2.6, 0.9, 0.8])], -half);
+                x[2] < -half || (in_building && !in_any(**x, &open, half))
+            })
+            .count();
+        assert_eq!(in_wall, 0, "{}: fluid centres in a wall", f.display());
         most_seaward = most_seaward.max(count(&fluid, &seaward));
     }
     println!(

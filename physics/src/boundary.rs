@@ -123,63 +123,38 @@ impl<const D: usize> WallSet<D> {
 
     /// The centres of the extreme sites any source can make a particle at, per axis.
     pub fn site_extremes(&self) -> Option<(Vector<D>, Vector<D>)> {
-        let mut out: Option<(Vector<D>, Vector<D>)> = None;
-        for s in &self.sources {
-            let (lo, hi) = match s {
-                WallSource::Box(b) => b.site_extremes(),
-                WallSource::Site(site) => {
-                    let (lo, hi) = site.site_extremes();
-                    (
-                        Vector::from_slice(&lo[..D]).unwrap_or(Vector::ZERO),
-                        Vector::from_slice(&hi[..D]).unwrap_or(Vector::ZERO),
-                    )
-                }
-            };
-            out = Some(match out {
-                None => (lo, hi),
-                Some((mut a, mut b)) => {
-                    for k in 0..D {
-                        a[k] = a[k].min(lo[k]);
-                        b[k] = b[k].max(hi[k]);
-                    }
-                    (a, b)
-                }
-            });
-        }
-        out
+        self.union(|s| match s {
+            WallSource::Box(b) => b.site_extremes(),
+            WallSource::Site(site) => plan_box(site.site_extremes()),
+        })
     }
 
     /// The box of every particle the set can make [m].
     pub fn bounds(&self) -> Option<(Vector<D>, Vector<D>)> {
-        let mut out: Option<(Vector<D>, Vector<D>)> = None;
-        for s in &self.sources {
-            let (lo, hi) = match s {
-                WallSource::Box(b) => {
-                    let bb = b.bounds();
-                    (bb.min, bb.max)
-                }
-                WallSource::Site(site) => {
-                    let (lo, hi) = site.bounds();
-                    (
-                        Vector::from_slice(&lo[..D]).unwrap_or(Vector::ZERO),
-                        Vector::from_slice(&hi[..D]).unwrap_or(Vector::ZERO),
-                    )
-                }
-            };
-            out = Some(match out {
-                None => (lo, hi),
-                Some((a, b)) => {
-                    let mut r = (a, b);
-                    for k in 0..D {
-                        r.0[k] = r.0[k].min(lo[k]);
-                        r.1[k] = r.1[k].max(hi[k]);
-                    }
-                    r
-                }
-            });
-        }
-        out
+        self.union(|s| match s {
+            WallSource::Box(b) => {
+                let bb = b.bounds();
+                (bb.min, bb.max)
+            }
+            WallSource::Site(site) => plan_box(site.bounds()),
+        })
     }
+
+    /// The smallest box holding `each` source's box.
+    fn union(&self, each: impl Fn(&WallSource<D>) -> (Vector<D>, Vector<D>)) -> Option<(Vector<D>, Vector<D>)> {
+        self.sources.iter().map(each).reduce(|(mut a, mut b), (lo, hi)| {
+            for k in 0..D {
+                a[k] = a[k].min(lo[k]);
+                b[k] = b[k].max(hi[k]);
+            }
+            (a, b)
+        })
+    }
+}
+
+/// A site's 3-D box as a `D`-vector box (sites exist in 3-D scenes only).
+fn plan_box<const D: usize>((lo, hi): ([f64; 3], [f64; 3])) -> (Vector<D>, Vector<D>) {
+    (Vector::from_slice(&lo[..D]).unwrap_or(Vector::ZERO), Vector::from_slice(&hi[..D]).unwrap_or(Vector::ZERO))
 }
 
 /// The distance beyond r_c at which boundary particles can still change what a fluid

@@ -86,6 +86,27 @@ pub fn for_each_index<const D: usize>(lo: [i64; D], hi: [i64; D], mut f: impl Fn
     }
 }
 
+/// Visits the lattice sites of block `b`, x = b.min + (k + ½) dx for k in
+/// 0..[`Aabb::lattice_dims`], axis 0 slowest, with their linear index; returns the number
+/// of sites (the ids a block takes, whichever sites are kept).
+pub fn block_sites<const D: usize>(
+    b: &Aabb<D>,
+    dx: f64,
+    mut visit: impl FnMut(u64, Vector<D>),
+) -> Result<u64, GeometryError> {
+    let n = b.lattice_dims(dx)?;
+    let mut i = 0u64;
+    for_each_index([0; D], n, |k| {
+        let mut x = Vector::ZERO;
+        for a in 0..D {
+            x[a] = b.min[a] + (k[a] as f64 + 0.5) * dx;
+        }
+        visit(i, x);
+        i += 1;
+    });
+    Ok(i)
+}
+
 /// Number of boundary layers (one wall layer plus dummies) needed so that a wall particle
 /// at dx/2 behind the face has full kernel support: layers at k·dx behind it for k·dx < r_c.
 pub fn wall_layers(support: f64, dx: f64) -> usize {
@@ -110,48 +131,17 @@ impl<const D: usize> Builder<D> {
         self.particles
     }
 
-    fn site(&self, b: &Aabb<D>, k: [i64; D]) -> Vector<D> {
-        let mut x = Vector::ZERO;
-        for a in 0..D {
-            x[a] = b.min[a] + (k[a] as f64 + 0.5) * self.dx;
-        }
-        x
-    }
-
-    /// Visits every lattice index in `lo..hi` (per axis, exclusive) in lexicographic order
-    /// (axis 0 slowest), handing out one id per index whether or not `keep` accepts it, so
-    /// that ids are pure lattice indices.
-    fn for_lattice(&mut self, lo: [i64; D], hi: [i64; D], mut visit: impl FnMut(&mut Self, u64, [i64; D])) {
-        let count: u64 = (0..D).map(|a| (hi[a] - lo[a]).max(0) as u64).product();
-        let mut id = self.next_id;
-        self.next_id += count;
-        for_each_index(lo, hi, |k| {
-            visit(self, id, k);
-            id += 1;
-        });
-    }
-
-    fn push(&mut self, id: u64, kind: Kind, pos: Vector<D>, parent: u64) {
-        self.particles.push(Particle { id, kind, pos, vel: Vector::ZERO, rho: 0.0, p: 0.0, parent });
-    }
-
     /// A block of fluid filling `b`; `exclude` removes sites inside obstacles. Returns the
     /// number of particles made.
     pub fn fluid_block(&mut self, b: &Aabb<D>, exclude: &[Aabb<D>]) -> Result<usize, GeometryError> {
-        self.fluid_block_where(b, |x| !exclude.iter().any(|e| e.contains(x)))
-    }
-
-    /// A block of fluid filling the sites of `b` where `keep` holds (ids as if it held
-    /// everywhere).
-    pub fn fluid_block_where(&mut self, b: &Aabb<D>, keep: impl Fn(Vector<D>) -> bool) -> Result<usize, GeometryError> {
-        let n = b.lattice_dims(self.dx)?;
-        let before = self.particles.len();
-        self.for_lattice([0; D], n, |s, id, k| {
-            let x = s.site(b, k);
-            if keep(x) {
-                s.push(id, Kind::Fluid, x, id);
+        let (before, base) = (self.particles.len(), self.next_id);
+        let ps = &mut self.particles;
+        self.next_id += block_sites(b, self.dx, |i, x| {
+            if !exclude.iter().any(|e| e.contains(x)) {
+                let id = base + i;
+                ps.push(Particle { id, kind: Kind::Fluid, pos: x, vel: Vector::ZERO, rho: 0.0, p: 0.0, parent: id });
             }
-        });
+        })?;
         Ok(self.particles.len() - before)
     }
 
@@ -173,16 +163,6 @@ impl<const D: usize> Builder<D> {
         let before = self.particles.len();
         w.generate_all(&mut self.particles);
         Ok(self.particles.len() - before)
-    }
-
-    /// The next free id (walls made later, or lazily, take theirs from here).
-    pub fn next_id(&self) -> u64 {
-        self.next_id
-    }
-
-    /// Reserves `count` ids from [`Builder::next_id`].
-    pub fn reserve_ids(&mut self, count: u64) {
-        self.next_id += count;
     }
 }
 

@@ -82,26 +82,27 @@ impl SiteWalls {
 
     /// Which solid point `x` is in: the index of the first solid containing it,
     /// `usize::MAX` beside or below the world, `None` in open space (water or air).
-    pub fn solid_at(&self, x: [f64; 3]) -> Option<usize> {
+    /// `scratch` holds the column stretches (reused: containment asks every fluid
+    /// particle every step).
+    pub fn solid_at(&self, x: [f64; 3], scratch: &mut Vec<Interval>) -> Option<usize> {
         let inside_plan = (0..2).all(|a| x[a] >= self.wlo[a] as f64 * self.dx && x[a] < self.whi[a] as f64 * self.dx);
         if !inside_plan || x[2] < self.wlo[2] as f64 * self.dx {
             return (x[2] < self.whi[2] as f64 * self.dx).then_some(usize::MAX);
         }
-        let mut out = Vec::new();
         self.solids.iter().zip(&self.reach).position(|(s, (lo, hi, top))| {
             if x[0] < lo[0] || x[0] > hi[0] || x[1] < lo[1] || x[1] > hi[1] || x[2] >= *top {
                 return false;
             }
-            out.clear();
-            s.column(x[0], x[1], &mut out);
-            out.iter().any(|iv| x[2] >= iv.lo && x[2] < iv.hi)
+            scratch.clear();
+            s.column(x[0], x[1], scratch);
+            scratch.iter().any(|iv| x[2] >= iv.lo && x[2] < iv.hi)
         })
     }
 
     /// How far `x` is inside the solid [m]: the shortest way out along ±x, ±y, ±z, found
     /// in steps of dx/8 up to `limit` (0 in open space; `limit` if no way out is nearer).
-    pub fn depth_inside(&self, x: [f64; 3], limit: f64) -> f64 {
-        if self.solid_at(x).is_none() {
+    pub fn depth_inside(&self, x: [f64; 3], limit: f64, scratch: &mut Vec<Interval>) -> f64 {
+        if self.solid_at(x, scratch).is_none() {
             return 0.0;
         }
         let step = self.dx / 8.0;
@@ -111,7 +112,7 @@ impl SiteWalls {
                 for sign in [-1.0, 1.0] {
                     let mut p = x;
                     p[a] += sign * s;
-                    if self.solid_at(p).is_none() {
+                    if self.solid_at(p, scratch).is_none() {
                         return s;
                     }
                 }

@@ -33,6 +33,8 @@ pub struct Subdomain<const D: usize> {
     /// Per local cell: fluid in it or in a cell next to it. Wall particles of other cells
     /// have no fluid within r_c: they are idle and get no neighbour list.
     wet_cell: Vec<bool>,
+    /// Per local cell: fluid in it (scratch of [`Subdomain::mark_wet_cells`]).
+    has_fluid: Vec<bool>,
     block_size: usize,
     parallel: bool,
     keys: Vec<u32>,
@@ -58,6 +60,7 @@ impl<const D: usize> Subdomain<D> {
             n_interior_blocks: 0,
             parent_index: Vec::new(),
             wet_cell: Vec::new(),
+            has_fluid: Vec::new(),
             block_size: DEFAULT_BLOCK_SIZE,
             parallel: true,
             keys: Vec::new(),
@@ -260,8 +263,9 @@ impl<const D: usize> Subdomain<D> {
     fn mark_wet_cells(&mut self) {
         let n = self.grid.n_cells();
         let (cells, kind) = (&self.cells, &self.particles.kind);
-        let has_fluid: Vec<bool> = (0..n).map(|c| cells.range(c).any(|i| kind[i] == Kind::Fluid)).collect();
-        let grid = &self.grid;
+        self.has_fluid.clear();
+        self.has_fluid.extend((0..n).map(|c| cells.range(c).any(|i| kind[i] == Kind::Fluid)));
+        let (grid, has_fluid) = (&self.grid, &self.has_fluid);
         self.wet_cell.clear();
         self.wet_cell.extend((0..n).map(|c| {
             let mut wet = false;

@@ -35,9 +35,9 @@ pub(crate) fn plan_tiles<const D: usize>(grid: &CellGrid<D>, lo: &[f64], hi: &[f
 /// Which tiles are made, and which the water now needs.
 ///
 /// The tiles of interest are those of the wall set's plan box (`t0..=t1`); a bitset marks
-/// the made ones. [`Growth::wanted`] marks, on one rank, the tiles within `reach` of its
-/// fluid particles; the ranks OR their masks (any order gives the same mask) and
-/// [`Growth::take_new`] returns the tiles wanted and not yet made, in tile order.
+/// the made ones. Each rank marks the tiles holding its fluid ([`Growth::wet_bits`]), the
+/// ranks OR their bitsets (any order gives the same), and [`Growth::grow`] makes the tiles
+/// within reach of them that were not made before, in tile order.
 #[derive(Clone, Debug)]
 pub struct Growth {
     t0: Tile,
@@ -45,6 +45,10 @@ pub struct Growth {
     made: Vec<u64>,
     /// Tiles made so far.
     pub made_tiles: usize,
+    /// Per tile, reused by every check: the wet tiles, a dilation's first pass, its result.
+    wet: Vec<bool>,
+    pass: Vec<bool>,
+    wide: Vec<bool>,
 }
 
 impl Growth {
@@ -57,8 +61,16 @@ impl Growth {
             }
             None => ([0, 0], [0, 0]),
         };
-        let words = (dims[0] * dims[1]).div_ceil(64);
-        Self { t0, dims, made: vec![0; words], made_tiles: 0 }
+        let n = dims[0] * dims[1];
+        Self {
+            t0,
+            dims,
+            made: vec![0; n.div_ceil(64)],
+            made_tiles: 0,
+            wet: vec![false; n],
+            pass: vec![false; n],
+            wide: vec![false; n],
+        }
     }
 
     /// The first tile and the tile counts along x and y.
@@ -75,21 +87,6 @@ impl Growth {
         self.dims[0] * self.dims[1]
     }
 
-    /// The mask (bitset words) of tiles within `reach` [m] of any of `fluid` positions:
-    /// every tile at most ⌈reach / edge⌉ tiles from a tile holding fluid, in x and y.
-    pub fn wanted<const D: usize>(
-        &self,
-        grid: &CellGrid<D>,
-        fluid: impl Iterator<Item = Vector<D>>,
-        reach: f64,
-    ) -> Vec<u64> {
-        let mut wet = vec![false; self.n_tiles()];
-        for x in fluid {
-            self.mark(grid, &mut wet, x);
-        }
-        self.mask(grid, &wet, reach)
-    }
-
     /// Marks the tile of fluid at `x` in `wet` (one flag per tile of the set; fluid beyond
     /// the walls' box marks the nearest tile of it).
     pub fn mark<const D: usize>(&self, grid: &CellGrid<D>, wet: &mut [bool], x: Vector<D>) {
@@ -102,45 +99,53 @@ impl Growth {
         wet[a * self.dims[1] + b] = true;
     }
 
-    /// The mask of tiles within `reach` of the `wet` ones ([`Growth::mark`]).
-    pub fn mask<const D: usize>(&self, grid: &CellGrid<D>, wet: &[bool], reach: f64) -> Vec<u64> {
-        let n = self.n_tiles();
+    /// `out` = the tiles at most ⌈reach / edge⌉ tiles from a `wet` one, in x and y (a
+    /// Chebyshev square, dilated along x into `pass`, then along y).
+    fn dilate<const D: usize>(
+        &self,
+        grid: &CellGrid<D>,
+        wet: &[bool],
+        reach: f64,
+        pass: &mut [bool],
+        out: &mut [bool],
+    ) {
         let m = (reach / grid.edge()).ceil().max(0.0) as usize;
-        // dilate by m tiles along x, then along y (Chebyshev square)
-        let dilate = |src: &[bool], axis: usize| -> Vec<bool> {
-            let mut dst = vec![false; n];
-            for a in 0..self.dims[0] {
-                for b in 0..self.dims[1] {
-                    if !src[a * self.dims[1] + b] {
+        let [nx, ny] = self.dims;
+        let spread = |src: &[bool], dst: &mut [bool], axis: usize| {
+            dst.fill(false);
+            for a in 0..nx {
+                for b in 0..ny {
+                    if !src[a * ny + b] {
                         continue;
                     }
-                    let (lo, hi) = if axis == 0 {
-                        (a.saturating_sub(m), (a + m).min(self.dims[0] - 1))
+                    if axis == 0 {
+                        (a.saturating_sub(m)..=(a + m).min(nx - 1)).for_each(|v| dst[v * ny + b] = true);
                     } else {
-                        (b.saturating_sub(m), (b + m).min(self.dims[1] - 1))
-                    };
-                    for v in lo..=hi {
-                        let i = if axis == 0 { v * self.dims[1] + b } else { a * self.dims[1] + v };
-                        dst[i] = true;
+                        (b.saturating_sub(m)..=(b + m).min(ny - 1)).for_each(|v| dst[a * ny + v] = true);
                     }
                 }
             }
-            dst
         };
-        let wide = dilate(&dilate(wet, 0), 1);
+        spread(wet, pass, 0);
+        spread(pass, out, 1);
+    }
+
+    /// The mask (bitset words) of tiles within `reach` of the `wet` ones ([`Growth::mark`]).
+    pub fn mask<const D: usize>(&self, grid: &CellGrid<D>, wet: &[bool], reach: f64) -> Vec<u64> {
+        let (mut pass, mut wide) = (vec![false; self.n_tiles()], vec![false; self.n_tiles()]);
+        self.dilate(grid, wet, reach, &mut pass, &mut wide);
         let mut mask = vec![0u64; self.made.len()];
-        for (i, &w) in wide.iter().enumerate() {
-            if w {
-                mask[i / 64] |= 1 << (i % 64);
-            }
+        for (i, _) in wide.iter().enumerate().filter(|(_, w)| **w) {
+            mask[i / 64] |= 1 << (i % 64);
         }
         mask
     }
 
     /// The wet tiles ([`Growth::mark`]) of `fluid` positions as a bitset, for the ranks to
     /// OR together.
-    pub fn wet_bits<const D: usize>(&self, grid: &CellGrid<D>, fluid: impl Iterator<Item = Vector<D>>) -> Vec<u64> {
-        let mut wet = vec![false; self.n_tiles()];
+    pub fn wet_bits<const D: usize>(&mut self, grid: &CellGrid<D>, fluid: impl Iterator<Item = Vector<D>>) -> Vec<u64> {
+        let mut wet = std::mem::take(&mut self.wet);
+        wet.fill(false);
         for x in fluid {
             self.mark(grid, &mut wet, x);
         }
@@ -148,6 +153,7 @@ impl Growth {
         for (i, _) in wet.iter().enumerate().filter(|(_, w)| **w) {
             bits[i / 64] |= 1 << (i % 64);
         }
+        self.wet = wet;
         bits
     }
 
@@ -156,14 +162,25 @@ impl Growth {
     /// so that a front advancing steadily triggers a growth every `ahead` of travel, not
     /// at every step. Empty when nothing within `reach` is missing.
     pub fn grow<const D: usize>(&mut self, grid: &CellGrid<D>, wet_bits: &[u64], reach: f64, ahead: f64) -> Vec<Tile> {
-        let wet: Vec<bool> =
-            (0..self.n_tiles()).map(|i| wet_bits.get(i / 64).is_some_and(|w| w >> (i % 64) & 1 == 1)).collect();
-        let needed = self.mask(grid, &wet, reach);
-        if needed.iter().zip(&self.made).all(|(n, m)| n & !m == 0) {
-            return Vec::new();
+        let (mut wet, mut pass, mut wide) =
+            (std::mem::take(&mut self.wet), std::mem::take(&mut self.pass), std::mem::take(&mut self.wide));
+        for (i, w) in wet.iter_mut().enumerate() {
+            *w = wet_bits.get(i / 64).is_some_and(|b| b >> (i % 64) & 1 == 1);
         }
-        let wide = self.mask(grid, &wet, reach + ahead);
-        self.take_new(&wide)
+        self.dilate(grid, &wet, reach, &mut pass, &mut wide);
+        let missing = wide.iter().enumerate().any(|(i, &w)| w && self.made[i / 64] >> (i % 64) & 1 == 0);
+        let tiles = if missing {
+            self.dilate(grid, &wet, reach + ahead, &mut pass, &mut wide);
+            let mut mask = vec![0u64; self.made.len()];
+            for (i, _) in wide.iter().enumerate().filter(|(_, w)| **w) {
+                mask[i / 64] |= 1 << (i % 64);
+            }
+            self.take_new(&mask)
+        } else {
+            Vec::new()
+        };
+        (self.wet, self.pass, self.wide) = (wet, pass, wide);
+        tiles
     }
 
     /// Marks the tiles of `mask` made and returns those not made before.
@@ -186,6 +203,7 @@ impl Growth {
         out
     }
 }
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,13 +218,18 @@ mod tests {
         let g = CellGrid::covering(Vector::ZERO, 0.28, Vector([-0.5, -0.5]), Vector([4.5, 1.5]));
         let mut growth = Growth::new(&g, set.bounds());
         let fluid = [Vector([0.05, 0.05]), Vector([0.3, 0.2])];
-        let mask = growth.wanted(&g, fluid.iter().copied(), 0.5);
+        let wanted = |growth: &Growth, fluid: &[Vector<2>]| {
+            let mut wet = vec![false; growth.n_tiles()];
+            fluid.iter().for_each(|&x| growth.mark(&g, &mut wet, x));
+            growth.mask(&g, &wet, 0.5)
+        };
+        let mask = wanted(&growth, &fluid);
         let first = growth.take_new(&mask);
         // tiles within ⌈0.5/0.28⌉ = 2 of tile 0 and tile 1: −2..=3, clipped to the box's tiles
         let xs: Vec<i64> = first.iter().map(|t| t[0]).collect();
         assert_eq!(xs, vec![-2, -1, 0, 1, 2, 3]);
         assert!(growth.take_new(&mask).is_empty(), "made once");
-        let far = growth.wanted(&g, [Vector([2.0, 0.1])].into_iter(), 0.5);
+        let far = wanted(&growth, &[Vector([2.0, 0.1])]);
         let next: Vec<i64> = growth.take_new(&far).iter().map(|t| t[0]).collect();
         assert_eq!(next, vec![5, 6, 7, 8, 9]);
     }

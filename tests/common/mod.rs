@@ -80,10 +80,7 @@ pub struct State {
 }
 
 pub fn final_state(out: &Path) -> State {
-    let mut files: Vec<PathBuf> =
-        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
-    files.sort();
-    let file = hdf5_pure::File::open(files.last().expect("a snapshot")).expect("hdf5");
+    let file = hdf5_pure::File::open(snapshots(out).last().expect("a snapshot")).expect("hdf5");
     let id = file.dataset("id").unwrap().read_u64().unwrap();
     assert!(id.windows(2).all(|w| w[0] < w[1]), "snapshot in id order");
     let bits = ["pos", "vel", "p", "rho"]
@@ -93,26 +90,49 @@ pub fn final_state(out: &Path) -> State {
     State { id, bits }
 }
 
-/// [`final_state`] of the fluid particles only (runs whose walls were made lazily hold
-/// fewer wall particles but the same fluid).
-pub fn final_fluid_state(out: &Path) -> State {
+/// The fluid particles of one snapshot file: ids, positions, every field as bits (`pos`,
+/// `vel`, `p`, `rho`), and whether all of them are finite.
+pub struct Fluid {
+    pub id: Vec<u64>,
+    pub pos: Vec<[f64; 3]>,
+    pub bits: Vec<(String, Vec<u64>)>,
+    pub finite: bool,
+}
+
+/// Reads the fluid of a 3-D snapshot (runs whose walls were made lazily hold fewer wall
+/// particles but the same fluid).
+pub fn read_fluid(file: &Path) -> Fluid {
+    let f = hdf5_pure::File::open(file).expect("hdf5");
+    let kind = f.dataset("kind").unwrap().read_u8().unwrap();
+    let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
+    let all_id = f.dataset("id").unwrap().read_u64().unwrap();
+    let mut out =
+        Fluid { id: keep.iter().map(|&i| all_id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
+    for name in ["pos", "vel", "p", "rho"] {
+        let v = f.dataset(name).unwrap().read_f64().unwrap();
+        let per = v.len() / kind.len();
+        let mine: Vec<f64> = keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].to_vec()).collect();
+        out.finite &= mine.iter().all(|x| x.is_finite());
+        if name == "pos" && per == 3 {
+            out.pos = mine.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        }
+        out.bits.push((name.to_string(), mine.into_iter().map(f64::to_bits).collect()));
+    }
+    out
+}
+
+/// The snapshot files of a run's output folder, in step order.
+pub fn snapshots(out: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> =
         std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
     files.sort();
-    let file = hdf5_pure::File::open(files.last().expect("a snapshot")).expect("hdf5");
-    let kind = file.dataset("kind").unwrap().read_u8().unwrap();
-    let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
-    let all = file.dataset("id").unwrap().read_u64().unwrap();
-    let id = keep.iter().map(|&i| all[i]).collect();
-    let bits = ["pos", "vel", "p", "rho"]
-        .iter()
-        .map(|k| {
-            let v = file.dataset(k).unwrap().read_f64().unwrap();
-            let per = v.len() / kind.len();
-            (k.to_string(), keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].iter().map(|x| x.to_bits())).collect())
-        })
-        .collect();
-    State { id, bits }
+    files
+}
+
+/// [`final_state`] of the fluid particles only.
+pub fn final_fluid_state(out: &Path) -> State {
+    let f = read_fluid(snapshots(out).last().expect("a snapshot"));
+    State { id: f.id, bits: f.bits }
 }
 
 /// What the snapshots of a run show of its fluid, counted as a user's script would (each
