@@ -132,7 +132,7 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
         None
     };
     let made = start.map_or(every, |(c, _)| c);
-    let counts = Counts::of([n_fluid, made[1], made[2]]);
+    let counts = Counts::of([n_fluid, made[1], made[2], 0]);
     let mut r = String::new();
     let _ = writeln!(r, "scene        {} ({D}-D)", scene.path.display());
     let _ = writeln!(

@@ -20,6 +20,7 @@ use crate::scene::{Balance, Scene};
 use crate::setup::{self, Domain, SetupError};
 use eisph_decomposition::{DecompositionError, SliceGrid};
 use eisph_physics::boundary::{Growth, WallSet};
+use eisph_physics::inflow::InflowTally;
 use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats, Vector};
 use eisph_ranks::{Decomposed, Split, decompose, layout, modelled_cost, owned_part};
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
@@ -99,13 +100,25 @@ pub struct Counts {
     pub fluid: usize,
     pub wall: usize,
     pub dummy: usize,
+    /// Water in inflow buffers ([`eisph_physics::inflow`]).
+    pub inlet: usize,
     pub total: usize,
 }
 
 impl Counts {
-    pub fn of(by_kind: [usize; 3]) -> Self {
-        let [fluid, wall, dummy] = by_kind;
-        Self { fluid, wall, dummy, total: fluid + wall + dummy }
+    pub fn of(by_kind: [usize; 4]) -> Self {
+        let [fluid, wall, dummy, inlet] = by_kind;
+        Self { fluid, wall, dummy, inlet, total: fluid + wall + dummy + inlet }
+    }
+
+    /// After a step whose open boundaries did `f` (all ranks).
+    fn after(self, f: &InflowTally) -> Self {
+        Self::of([
+            self.fluid + f.entered - f.removed,
+            self.wall,
+            self.dummy,
+            self.inlet + f.made - f.entered - f.dropped,
+        ])
     }
 }
 
@@ -174,6 +187,8 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     growth: Option<Growth>,
     /// [`Setup::wall_reach`] without travel [m].
     wall_reach: f64,
+    /// What the open boundaries did over the run (all ranks).
+    pub inflow: InflowTally,
 }
 
 impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
@@ -215,6 +230,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
         let (wall_set, growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
+        solver.set_inflow(built.inflow);
         let (grid, border) = layout(&global, &slices.plan(rank));
         solver.sub.set_layout(grid, border);
         let in_process = comm.backend() == "in-process";
@@ -267,6 +283,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             wall_set,
             growth,
             wall_reach,
+            inflow: InflowTally::default(),
         })
     }
 
@@ -318,9 +335,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         }
         let mut made = Particles::default();
         self.wall_set.generate_tiles(&grid, &tiles, &mut made);
-        let [_, wall, dummy] = made.count_by_kind();
+        let [_, wall, dummy, _] = made.count_by_kind();
         let c = self.counts;
-        self.counts = Counts::of([c.fluid, c.wall + wall, c.dummy + dummy]);
+        self.counts = Counts::of([c.fluid, c.wall + wall, c.dummy + dummy, c.inlet]);
         let rank = self.ex.comm().rank();
         let slices = self.ex.slices();
         let mut mine = Particles::default();
@@ -404,6 +421,10 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             }
             Err(e) => return Err(e.into()),
         };
+        self.counts = self.counts.after(&stats.inflow);
+        let (t, f) = (&mut self.inflow, &stats.inflow);
+        (t.made, t.entered, t.dropped, t.removed) =
+            (t.made + f.made, t.entered + f.entered, t.dropped + f.dropped, t.removed + f.removed);
         if stats.particles != self.counts.total {
             return Err(RunError::Invariant(format!(
                 "particle count changed from {} to {} at step {}: a migration lost or doubled particles",

@@ -8,6 +8,7 @@ pub mod check;
 pub mod containment;
 pub mod driver;
 pub mod gauges;
+pub mod inflow;
 pub mod output;
 pub mod plot;
 pub mod reference;

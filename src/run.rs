@@ -87,6 +87,18 @@ pub struct Parallel {
     pub balance: BalanceReport,
 }
 
+/// What the open boundaries did over a run: particles made in the buffers, let into the
+/// domain, dropped from the buffers (a level falling, a backflow) and removed from the
+/// domain (behind an inlet or in a sink), and the water in against the record's
+/// ∫ u (η − bed) dt × width, summed over inlets [m³; m² in 2-D].
+#[derive(Clone, Debug, Serialize)]
+pub struct InflowReport {
+    pub particles: eisph_physics::inflow::InflowTally,
+    pub volume_in: f64,
+    pub volume_removed: f64,
+    pub volume_expected: f64,
+}
+
 /// What `summary.json` holds.
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
@@ -115,6 +127,8 @@ pub struct Summary {
     pub containment: Containment,
     /// Wall and dummy particles: made up front or lazily, how many, how many idle.
     pub walls: WallsReport,
+    /// Open boundaries (scenes with `[[inflow]]` or `[[outflow]]`).
+    pub inflow: Option<InflowReport>,
     pub parallel: Parallel,
     /// The scene as parsed, defaults filled in.
     pub options: Scene,
@@ -441,7 +455,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     // Collective wrap-up: traffic, particle counts per rank, containment, trace.
     let mut totals = [run.traffic.messages as f64, run.traffic.bytes as f64];
     run.comm().sum(&mut totals)?;
-    let mut owned = Vec::with_capacity(4 * u64::SIZE);
+    let mut owned = Vec::with_capacity(5 * u64::SIZE);
     for n in run.solver.particles().count_by_kind_of(run.solver.sub.n_owned()) {
         (n as u64).put(&mut owned);
     }
@@ -451,7 +465,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
             .iter()
             .map(|b| {
                 let n = |k: usize| b.get(8 * k..8 * k + 8).and_then(u64::get).map(|n| n as usize);
-                Some((Counts::of([n(0)?, n(1)?, n(2)?]), n(3)?))
+                Some((Counts::of([n(0)?, n(1)?, n(2)?, n(3)?]), n(4)?))
             })
             .collect::<Option<Vec<_>>>()
             .ok_or_else(|| RunError::Invariant("gathering particle counts: bad message".into()))?
@@ -518,6 +532,15 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         final_gauges: gauges.latest(),
         containment: containment.unwrap_or_default(),
         walls,
+        inflow: (!run.solver.inflow().is_empty()).then(|| {
+            let cell = solver.params().dx.powi(D as i32);
+            InflowReport {
+                particles: run.inflow,
+                volume_in: run.inflow.entered as f64 * cell,
+                volume_removed: run.inflow.removed as f64 * cell,
+                volume_expected: run.solver.inflow().inlets.iter().map(|i| i.expected_volume).sum(),
+            }
+        }),
         parallel: Parallel {
             backend: run.comm().backend(),
             ranks: size,

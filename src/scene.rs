@@ -55,6 +55,11 @@ pub struct Scene {
     pub walls: Vec<Wall>,
     #[serde(default, rename = "gauge")]
     pub gauges: Vec<Gauge>,
+    /// Open boundaries: inlets and sinks ([`crate::inflow`]).
+    #[serde(default, rename = "inflow")]
+    pub inflows: Vec<crate::inflow::InflowSpec>,
+    #[serde(default, rename = "outflow")]
+    pub outflows: Vec<crate::inflow::OutflowSpec>,
     /// Terrain, buildings and meshes, and the region water may occupy among them (3-D).
     #[serde(default)]
     pub site: Option<SiteSection>,
@@ -672,6 +677,7 @@ impl Scene {
                 ));
             }
         }
+        crate::inflow::validate(self).map_err(|(key, message)| Invalid { key, message })?;
         let mut names = std::collections::HashSet::new();
         for (i, g) in self.gauges.iter().enumerate() {
             let key = |k: &str| format!("gauge[{i}].{k}");

@@ -10,6 +10,7 @@ use eisph_geometry::terrain::{Terrain, TerrainError};
 use eisph_physics::PressureModel;
 use eisph_physics::boundary::{Growth, SiteWalls, WallSet, WallSource, dependency_reach};
 use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, block_sites, wall_layers};
+use eisph_physics::inflow::Inflow;
 use eisph_physics::neighbours::CellGrid;
 use eisph_physics::{Kind, Params, Particles, Solver, TimeStepPolicy, Vector};
 use std::sync::Arc;
@@ -321,6 +322,8 @@ pub struct Setup<const D: usize> {
     /// Lazy walls: the tiles made so far (the start: those the water needs).
     pub growth: Option<Growth>,
     pub domain: Domain<D>,
+    /// Inlets and sinks; the inlets' initial buffers are among `particles`.
+    pub inflow: Inflow<D>,
 }
 
 impl<const D: usize> Setup<D> {
@@ -353,8 +356,12 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
     let n_fluid_ids: u64 = fluid_ids::<D>(scene, &params);
     let walls = wall_set::<D>(scene, &params, n_fluid_ids)?;
     let mut particles = fluid::<D>(scene, &params, &walls)?;
+    let inflow = crate::inflow::build::<D>(scene, &params)?;
+    for inlet in &inflow.inlets {
+        inlet.initial(params.rho0, params.gravity_at(0.0), &mut particles);
+    }
     let domain = domain(&params, &particles, &walls);
-    let mut setup = Setup { params, particles: Particles::default(), walls, growth: None, domain };
+    let mut setup = Setup { params, particles: Particles::default(), walls, growth: None, domain, inflow };
     let grid = setup.grid();
     match scene.simulation.walls {
         WallsMode::Eager => setup.walls.generate_all(&grid, &mut particles),
@@ -385,5 +392,7 @@ pub fn fluid_ids<const D: usize>(scene: &Scene, params: &Params) -> u64 {
 /// [`crate::driver::Run`]).
 pub fn solver<const D: usize>(scene: &Scene) -> Result<(Solver<D>, Domain<D>), SetupError> {
     let s = build::<D>(scene)?;
-    Ok((Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi), s.domain))
+    let mut solver = Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi);
+    solver.set_inflow(s.inflow);
+    Ok((solver, s.domain))
 }

@@ -238,6 +238,38 @@ fn rebalanced_dam_break_2d_under_mpi() {
     std::fs::remove_dir_all(&base).ok();
 }
 
+/// Inflow under MPI: cases/bore_channel_2d (an offshore record in, an outfall out) on
+/// `mpirun -np 3` gives, after 1 000 steps, every particle of one in-process rank bit for bit.
+#[test]
+fn inflow_under_mpi_gives_the_particles_of_one_rank() {
+    let base = scratch("inflow");
+    let file = scene_file("bore_channel_2d", &["output_interval_s=10.0"]);
+    let scene = eisph::scene::Scene::load(&file.0).unwrap();
+    let out = base.join("one");
+    let opts = eisph::run::RunOptions { out: out.clone(), max_steps: Some(1000), ..Default::default() };
+    eisph::run::run(&scene, &opts).unwrap();
+    let one = common::final_state(&out);
+    let out = base.join("mpi");
+    let text = mpirun_eisph(
+        3,
+        &["run", file.0.to_str().unwrap(), "--steps", "1000", "--threads", "1", "--quiet", "--expect-ranks", "3"]
+            .into_iter()
+            .chain(["--out", out.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["parallel"]["backend"], "mpi", "{text}");
+    assert!(summary["inflow"]["particles"]["entered"].as_u64().unwrap() > 100);
+    let mpi = common::final_state(&out);
+    assert_eq!(one.id, mpi.id, "the same particles");
+    for ((name, a), (_, b)) in one.bits.iter().zip(&mpi.bits) {
+        let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+        assert_eq!(differing, 0, "{differing} values of `{name}` differ between 1 rank and mpirun -np 3");
+    }
+    std::fs::remove_dir_all(&base).ok();
+}
+
 /// Lazy walls under MPI: site_flood_3d (its reservoir half as deep) on `mpirun -np 2`
 /// and dam_break_3d on `-np 3` give, after 300 steps, the fluid of one in-process rank with
 /// every wall made up front, bit for bit.

@@ -202,6 +202,9 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
     fn has_halo(&self) -> bool {
         self.inner.has_halo()
     }
+    fn owns(&self, x: Vector<D>) -> bool {
+        self.inner.owns(x)
+    }
     fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         self.inner.redistribute(sub)
     }

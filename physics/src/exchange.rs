@@ -75,6 +75,8 @@ impl Field {
 pub trait Exchange<const D: usize> {
     /// Whether there are neighbours at all (false: no halo tasks, no packing).
     fn has_halo(&self) -> bool;
+    /// Whether this subdomain owns a particle at `x` (where an inlet makes its particles).
+    fn owns(&self, x: Vector<D>) -> bool;
     /// Moves owned particles that left the subdomain to their owners, sorts the owned
     /// particles ([`Subdomain::sort_owned`]) and attaches the new halo
     /// ([`Subdomain::attach_halo`]).
@@ -106,6 +108,9 @@ pub struct Local;
 impl<const D: usize> Exchange<D> for Local {
     fn has_halo(&self) -> bool {
         false
+    }
+    fn owns(&self, _: Vector<D>) -> bool {
+        true
     }
     fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
         sub.sort_owned();

@@ -384,6 +384,7 @@ mod tests {
                     let d = ps.pos[j] - x;
                     assert!(d.0.iter().all(|c| c.abs() <= 2.0 * dx + 1e-12), "parent within two spacings per axis");
                 }
+                Kind::Inlet => panic!("walls make no inlet particles"),
             }
         }
         // open top: nothing above the tank

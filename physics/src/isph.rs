@@ -228,7 +228,7 @@ impl<const D: usize> Isph<'_, D> {
                 let active = match ps.kind[i] {
                     Kind::Fluid => !c.free_surface(ps.rho[i]),
                     Kind::Wall => wet(b, li, i),
-                    Kind::Dummy => false,
+                    Kind::Dummy | Kind::Inlet => false,
                 };
                 k.active[i] = f64::from(u8::from(active));
             }

@@ -12,6 +12,7 @@ pub mod boundary;
 pub mod error;
 pub mod exchange;
 pub mod geometry;
+pub mod inflow;
 pub mod isph;
 pub mod kernel;
 pub mod lattice;

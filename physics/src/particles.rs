@@ -13,29 +13,40 @@ use rayon::prelude::*;
 /// What a particle is. Wall particles form the surface layer of a wall and are solved in
 /// the pressure equation; dummy particles fill the kernel support behind them and take the
 /// pressure of their wall particle plus the hydrostatic difference (DESIGN §3, step 4).
+/// Inlet particles are water in an inflow's buffer layer ([`crate::inflow`]): fluid to
+/// their neighbours, but their velocity, density and pressure are prescribed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Kind {
     Fluid = 0,
     Wall = 1,
     Dummy = 2,
+    Inlet = 3,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 3] = [Kind::Fluid, Kind::Wall, Kind::Dummy];
+    pub const ALL: [Kind; 4] = [Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Inlet];
 
     pub fn name(self) -> &'static str {
         match self {
             Kind::Fluid => "fluid",
             Kind::Wall => "wall",
             Kind::Dummy => "dummy",
+            Kind::Inlet => "inlet",
         }
+    }
+
+    /// Whether this kind is water to its neighbours (fluid and inlet buffer particles);
+    /// the others are the boundary.
+    #[inline]
+    pub fn is_water(self) -> bool {
+        matches!(self, Kind::Fluid | Kind::Inlet)
     }
 
     /// Whether the pressure of this kind is computed by the pressure sweep (fluid and wall).
     #[inline]
     pub fn solved(self) -> bool {
-        !matches!(self, Kind::Dummy)
+        matches!(self, Kind::Fluid | Kind::Wall)
     }
 }
 
@@ -121,6 +132,7 @@ impl Codec for Kind {
             0 => Some(Kind::Fluid),
             1 => Some(Kind::Wall),
             2 => Some(Kind::Dummy),
+            3 => Some(Kind::Inlet),
             _ => None,
         }
     }
@@ -303,13 +315,13 @@ particle_fields! {
 
 impl<const D: usize> Particles<D> {
     /// Number of particles of each kind, indexed by `Kind as usize`.
-    pub fn count_by_kind(&self) -> [usize; 3] {
+    pub fn count_by_kind(&self) -> [usize; 4] {
         self.count_by_kind_of(self.len())
     }
 
     /// The same for the first `n` stored particles (a subdomain's owned ones).
-    pub fn count_by_kind_of(&self, n: usize) -> [usize; 3] {
-        let mut c = [0; 3];
+    pub fn count_by_kind_of(&self, n: usize) -> [usize; 4] {
+        let mut c = [0; 4];
         for k in &self.kind[..n] {
             c[*k as usize] += 1;
         }
@@ -355,7 +367,7 @@ mod tests {
         for id in 0..6 {
             ps.push(Particle {
                 id: 1 << 40 | id,
-                kind: Kind::ALL[id as usize % 3],
+                kind: Kind::ALL[id as usize % 4],
                 pos: Vector([id as f64 * 0.1, -1.0 / 3.0, 1e300]),
                 vel: Vector([-0.0, f64::MIN_POSITIVE, 7.0]),
                 rho: 999.5,

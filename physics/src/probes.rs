@@ -53,7 +53,7 @@ pub fn near<const D: usize>(sub: &Subdomain<D>, c: &Constants, region: Region<D>
     let mut at = lo;
     loop {
         for j in sub.cells().range(grid.linear(at)) {
-            if j >= sub.n_owned() || ps.kind[j] != Kind::Fluid {
+            if j >= sub.n_owned() || !ps.kind[j].is_water() {
                 continue;
             }
             let mut d = x - ps.pos[j];

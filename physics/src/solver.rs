@@ -12,6 +12,7 @@
 
 use crate::error::{ExchangeError, SolverError};
 use crate::exchange::{Exchange, Field, Local};
+use crate::inflow::{Inflow, InflowTally};
 use crate::isph::{self, Krylov, SolveReport};
 use crate::neighbours::CellGrid;
 use crate::params::{Params, PressureModel};
@@ -45,6 +46,9 @@ pub struct StepStats {
     /// The largest pressure change of any particle in the step's last Jacobi sweep [Pa]
     /// (EISPH: how far the sweeps are from converged; ISPH: its first sweep; WCSPH: 0).
     pub sweep_change: f64,
+    /// Particles the open boundaries made, let in, dropped and removed in the step (all
+    /// subdomains; [`crate::inflow`]).
+    pub inflow: InflowTally,
 }
 
 /// The figures of the fluid particles a step has advanced, and the first that went
@@ -126,6 +130,10 @@ pub struct Solver<const D: usize> {
     pub(crate) wcsph_ready: bool,
     /// max |Δp| of the owned particles in the last Jacobi sweep [Pa].
     pub(crate) sweep_change: f64,
+    /// Inlets and sinks, stepped between the correction and the neighbour search.
+    pub(crate) inflow: Inflow<D>,
+    /// What the open boundaries did on this subdomain in the last step.
+    pub(crate) last_inflow: InflowTally,
 }
 
 /// max_i |new_i − old_i| over `old`'s entries.
@@ -172,6 +180,8 @@ impl<const D: usize> Solver<D> {
             solve_iterations: 0,
             wcsph_ready: false,
             sweep_change: 0.0,
+            inflow: Inflow::default(),
+            last_inflow: InflowTally::default(),
         }
     }
 
@@ -181,6 +191,30 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Run the stages on `pool` (default: the global rayon pool).
+    /// The scene's inlets and sinks (their initial buffer is among the particles).
+    pub fn set_inflow(&mut self, inflow: Inflow<D>) {
+        self.inflow = inflow;
+    }
+
+    pub fn inflow(&self) -> &Inflow<D> {
+        &self.inflow
+    }
+
+    /// Steps the open boundaries over the step from `t` that just ended (before the
+    /// neighbour search, which migrates what they moved and made); the fastest inlet
+    /// speed, for the next time step.
+    fn advance_inflow(&mut self, ex: &dyn Exchange<D>, t: f64, dt: f64) -> f64 {
+        if self.inflow.is_empty() {
+            self.last_inflow = InflowTally::default();
+            return 0.0;
+        }
+        let g = self.params.gravity_at(t + dt);
+        let fluid = (self.consts.rho0, g);
+        self.last_inflow = self.inflow.advance(&mut self.sub, (t, dt), fluid, &|x| ex.owns(x));
+        let now = self.time;
+        self.inflow.inlets.iter().map(|i| i.state(now, g).1.abs()).fold(0.0, f64::max)
+    }
+
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
         self.pool = Some(pool);
     }
@@ -297,18 +331,35 @@ impl<const D: usize> Solver<D> {
         if extremes[3] > 0.0 {
             return Err(unstable.unwrap_or(SolverError::UnstableElsewhere { step: self.steps }));
         }
+        let t = self.time;
         self.time += dt;
         self.steps += 1;
-        self.dt_next = self.params.dt_for(stats.max_speed, stats.max_accel);
+        let inflow_speed = self.advance_inflow(ex, t, dt);
+        self.dt_next = self.params.dt_for(stats.max_speed.max(inflow_speed), stats.max_accel);
         self.neighbours(ex)?;
         if let Some(w) = self.params.wcsph() {
             self.wcsph_dummies(ex, &w)?;
         }
-        let mut sums = [stats.kinetic_energy, self.sub.n_owned() as f64, stats.guarded as f64];
+        let f = self.last_inflow;
+        let mut sums = [
+            stats.kinetic_energy,
+            self.sub.n_owned() as f64,
+            stats.guarded as f64,
+            f.made as f64,
+            f.entered as f64,
+            f.dropped as f64,
+            f.removed as f64,
+        ];
         ex.sum(&mut sums).map_err(|e| self.exchange_error(e))?;
         stats.kinetic_energy = sums[0];
         stats.particles = sums[1] as usize;
         stats.guarded = sums[2] as usize;
+        stats.inflow = InflowTally {
+            made: sums[3] as usize,
+            entered: sums[4] as usize,
+            dropped: sums[5] as usize,
+            removed: sums[6] as usize,
+        };
         self.last = stats;
         Ok(stats)
     }

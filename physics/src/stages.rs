@@ -127,7 +127,7 @@ pub fn density<const D: usize>(c: &Constants, nb: &BlockNeighbours, kind: &[Kind
     let k = &c.kernel;
     let self_term = c.mass * k.w0();
     for (li, i) in nb.range().enumerate() {
-        if kind[i] == Kind::Dummy {
+        if matches!(kind[i], Kind::Dummy | Kind::Inlet) {
             out[li] = c.rho0;
             continue;
         }
@@ -164,6 +164,11 @@ pub fn density_predict<const D: usize>(
             Kind::Dummy => {
                 rho_out[li] = c.rho0;
                 vel_out[li] = Vector::ZERO;
+            }
+            Kind::Inlet => {
+                // prescribed: ρ0 and the inflow's velocity
+                rho_out[li] = c.rho0;
+                vel_out[li] = vel[i];
             }
             Kind::Wall => {
                 let xi = pos[i];
@@ -248,7 +253,7 @@ fn extrapolated_wall_pressure<const D: usize>(
     let (mut sum_w, mut sum_wp) = (0.0, 0.0);
     for &j in nb.of(li) {
         let j = j as usize;
-        if kind[j] == Kind::Fluid {
+        if kind[j].is_water() {
             let r = xw - pos[j];
             let w = c.kernel.w(r.norm());
             let a = mirror_acceleration(c, into_wall, vel_star[j], g, dt);
@@ -331,7 +336,7 @@ pub(crate) fn wall_normal<const D: usize>(
     let mut n = Vector::ZERO;
     for &j in nb.of(li) {
         let j = j as usize;
-        if kind[j] != Kind::Fluid {
+        if !kind[j].is_water() {
             let r = xi - pos[j];
             n -= r * c.kernel.f(r.norm());
         }
@@ -375,6 +380,11 @@ pub fn source_sweep<const D: usize>(
                 p_out[li] = dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity);
                 continue;
             }
+            Kind::Inlet => {
+                source_out[li] = 0.0;
+                p_out[li] = p[i];
+                continue;
+            }
             Kind::Fluid => {
                 let ui = vel_star[i];
                 wet = true;
@@ -384,7 +394,7 @@ pub fn source_sweep<const D: usize>(
                     let r2 = r.norm2();
                     let f = k.f(r2.sqrt());
                     div += c.mass * (vel_star[j] - ui).dot(r * f);
-                    let mirror = mirror_walls && kind[j] != Kind::Fluid;
+                    let mirror = mirror_walls && !kind[j].is_water();
                     sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
                 }
                 sums.finish(c, ui, gravity, dt);
@@ -401,7 +411,7 @@ pub fn source_sweep<const D: usize>(
                     let r = xi - pos[j];
                     let r2 = r.norm2();
                     let f = k.f(r2.sqrt());
-                    if kind[j] == Kind::Fluid {
+                    if kind[j].is_water() {
                         div += c.mass * vel_star[j].dot(n) * n.dot(r * f);
                         wet = true;
                     }
@@ -435,6 +445,7 @@ pub fn pressure_sweep<const D: usize>(
     for (li, i) in nb.range().enumerate() {
         out[li] = match kind[i] {
             Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity),
+            Kind::Inlet => p[i],
             Kind::Fluid if c.free_surface(rho[i]) => 0.0,
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 extrapolated_wall_pressure(c, nb, li, kind, pos, p, vel_star, gravity, dt)
@@ -449,9 +460,9 @@ pub fn pressure_sweep<const D: usize>(
                     let r = xi - pos[j];
                     let r2 = r.norm2();
                     let f = k.f(r2.sqrt());
-                    let mirror = fluid && mirror_walls && kind[j] != Kind::Fluid;
+                    let mirror = fluid && mirror_walls && !kind[j].is_water();
                     sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
-                    wet |= kind[j] == Kind::Fluid;
+                    wet |= kind[j].is_water();
                 }
                 sums.finish(c, vel_star[i], gravity, dt);
                 jacobi(c, &sums, source[i], wet)
@@ -509,7 +520,7 @@ pub fn pressure_acceleration<const D: usize>(
             let r2 = r.norm2();
             let f = k.f(r2.sqrt());
             grad += r * (c.mass * (pi + p[j] / (rho[j] * rho[j])) * f);
-            if kind[j] != Kind::Fluid {
+            if !kind[j].is_water() {
                 towards_boundary += r * f;
                 if kind[j] == Kind::Wall && r2 < nearest_wall.0 {
                     nearest_wall = (r2, r);

@@ -264,7 +264,7 @@ impl<const D: usize> Subdomain<D> {
         let n = self.grid.n_cells();
         let (cells, kind) = (&self.cells, &self.particles.kind);
         self.has_fluid.clear();
-        self.has_fluid.extend((0..n).map(|c| cells.range(c).any(|i| kind[i] == Kind::Fluid)));
+        self.has_fluid.extend((0..n).map(|c| cells.range(c).any(|i| kind[i].is_water())));
         let (grid, has_fluid) = (&self.grid, &self.has_fluid);
         self.wet_cell.clear();
         self.wet_cell.extend((0..n).map(|c| {
@@ -287,8 +287,11 @@ impl<const D: usize> Subdomain<D> {
         self.n_interior_blocks = n_int;
         let (grid, cells, cell_of, pos, kind, wet) =
             (&self.grid, &self.cells, &self.cell_of, &self.particles.pos, &self.particles.kind, &self.wet_cell);
-        // dummies: no stage reads their neighbours; idle walls: no fluid to see
-        let idle = |i: usize| kind[i] == Kind::Dummy || (kind[i] == Kind::Wall && !wet[cell_of[i] as usize]);
+        // dummies and inlet particles: no stage reads their neighbours (prescribed); idle
+        // walls: no fluid to see
+        let idle = |i: usize| {
+            matches!(kind[i], Kind::Dummy | Kind::Inlet) || (kind[i] == Kind::Wall && !wet[cell_of[i] as usize])
+        };
         let build =
             |(b, r): (&mut BlockNeighbours, Range<usize>)| b.rebuild(r, grid, cells, cell_of, pos, support2, idle);
         if self.parallel {

@@ -81,7 +81,7 @@ impl<const D: usize> Solver<D> {
         let half = 0.5 * dt;
         for i in 0..n {
             match ps.kind[i] {
-                Kind::Dummy => {}
+                Kind::Dummy | Kind::Inlet => {}
                 Kind::Wall => ps.rho[i] = (ps.rho[i] + half * s.source[i]).max(c.rho0),
                 Kind::Fluid => {
                     ps.pos[i] += ps.vel[i] * half;
@@ -103,7 +103,7 @@ impl<const D: usize> Solver<D> {
         }
         for i in 0..total {
             match ps.kind[i] {
-                Kind::Dummy => {}
+                Kind::Dummy | Kind::Inlet => {}
                 Kind::Wall => ps.p[i] = w.pressure(&c, ps.rho[i].max(c.rho0)),
                 Kind::Fluid => ps.p[i] = c.clamp(w.pressure(&c, ps.rho[i])),
             }
@@ -115,7 +115,7 @@ impl<const D: usize> Solver<D> {
         let mut tally = Tally::new(dt);
         for i in 0..n {
             match ps.kind[i] {
-                Kind::Dummy => {}
+                Kind::Dummy | Kind::Inlet => {}
                 Kind::Wall => {
                     ps.rho[i] = (s.rho0[i] + dt * s.source[i]).max(c.rho0);
                     ps.p[i] = w.pressure(&c, ps.rho[i]);

@@ -84,7 +84,8 @@ pub fn work_weight(kind: Kind, fill: f64, idle: bool) -> f64 {
         Kind::Fluid => 0.5 + LISTS * fill,
         Kind::Wall if idle => 0.01,
         Kind::Wall => 0.28 + LISTS * fill,
-        Kind::Dummy => 0.01,
+        // inlet particles are prescribed: no list, no stage work
+        Kind::Dummy | Kind::Inlet => 0.01,
     }
 }
 
@@ -376,6 +377,10 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
 impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
     fn has_halo(&self) -> bool {
         !self.plan.links.is_empty()
+    }
+
+    fn owns(&self, x: Vector<D>) -> bool {
+        self.plan.owned.contains(self.global.local_coords(x))
     }
 
     fn redistribute(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
