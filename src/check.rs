@@ -43,7 +43,12 @@ pub fn warnings(scene: &Scene) -> Vec<String> {
         ));
     }
     let boxes = scene.fluid_blocks.iter().enumerate().map(|(i, b)| (format!("fluid_block[{i}]"), &b.min_m, &b.max_m));
-    let walls = scene.walls.iter().enumerate().map(|(i, w)| (format!("wall[{i}]"), &w.min_m, &w.max_m));
+    let walls = scene
+        .walls
+        .iter()
+        .enumerate()
+        .filter(|(_, w)| w.kind != crate::scene::WallKind::Polygon)
+        .map(|(i, w)| (format!("wall[{i}]"), &w.min_m, &w.max_m));
     for (key, min, max) in boxes.chain(walls) {
         let mut b = eisph_physics::geometry::Aabb::<3> { min: Vector::ZERO, max: Vector::ZERO };
         for a in 0..d.min(3) {
@@ -85,7 +90,7 @@ fn long_wave_epsilon(scene: &Scene) -> f64 {
             longest = longest.max(if k == d - 1 { 2.0 * len } else { len });
         }
     }
-    for w in &scene.walls {
+    for w in scene.walls.iter().filter(|w| w.min_m.len() == d && w.max_m.len() == d) {
         for k in 0..d - 1 {
             longest = longest.max(w.max_m[k] - w.min_m[k]);
         }

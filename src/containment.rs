@@ -33,6 +33,8 @@ pub enum Face {
         max: bool,
     },
     Obstacle(usize),
+    /// A polygon wall (2-D), by its index among the polygons.
+    Polygon(usize),
     /// A solid of the scene's site (terrain, building, mesh, or its closed sides).
     Site,
 }
@@ -47,6 +49,7 @@ impl Face {
                 format!("{}-{} wall of tank {tank}", axis_name(axis, dim), if max { "max" } else { "min" })
             }
             Face::Obstacle(o) => format!("face of obstacle {o}"),
+            Face::Polygon(o) => format!("face of polygon {o}"),
             Face::Site => "a wall of the site (terrain, building, mesh or its sides)".to_string(),
         }
     }
@@ -56,6 +59,7 @@ impl Face {
             Face::Tank { tank, axis, max } => [0.0, tank as f64, axis as f64, f64::from(u8::from(max))],
             Face::Obstacle(o) => [1.0, o as f64, 0.0, 0.0],
             Face::Site => [2.0, 0.0, 0.0, 0.0],
+            Face::Polygon(o) => [3.0, o as f64, 0.0, 0.0],
         }
     }
 
@@ -64,6 +68,8 @@ impl Face {
             Face::Tank { tank: v[1] as usize, axis: v[2] as usize, max: v[3] != 0.0 }
         } else if v[0] == 1.0 {
             Face::Obstacle(v[1] as usize)
+        } else if v[0] == 3.0 {
+            Face::Polygon(v[1] as usize)
         } else {
             Face::Site
         }
@@ -101,6 +107,8 @@ pub struct Walls<const D: usize> {
     /// Inner faces of the tanks.
     tanks: Vec<Aabb<D>>,
     obstacles: Vec<Aabb<D>>,
+    /// Polygon walls (2-D).
+    polygons: Vec<eisph_physics::boundary::PolygonWalls>,
     site: Option<Arc<SiteWalls>>,
     domain: Domain<D>,
 }
@@ -152,6 +160,12 @@ impl<const D: usize> Walls<D> {
             thickness: layers as f64 * dx,
             tanks: walls(WallKind::Tank).collect(),
             obstacles: walls(WallKind::Obstacle).collect(),
+            polygons: scene
+                .walls
+                .iter()
+                .filter(|w| w.kind == WallKind::Polygon)
+                .map(|w| crate::setup::polygon_walls(scene, w, dx, layers, 0))
+                .collect(),
             site,
             domain,
         }
@@ -210,6 +224,12 @@ impl<const D: usize> Walls<D> {
             let depth = (0..D).map(|k| (x[k] - b.min[k]).min(b.max[k] - x[k])).fold(f64::INFINITY, f64::min);
             if depth > 0.0 && deepest.is_none_or(|d| depth > d.0) {
                 deepest = Some((depth, Face::Obstacle(o)));
+            }
+        }
+        for (o, p) in self.polygons.iter().enumerate() {
+            let depth = p.depth_inside([x[0], x[D - 1]], 2.0 * self.thickness);
+            if depth > 0.0 && deepest.is_none_or(|d| depth > d.0) {
+                deepest = Some((depth, Face::Polygon(o)));
             }
         }
         if deepest.is_none()

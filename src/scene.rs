@@ -432,6 +432,8 @@ pub enum WallKind {
     Tank,
     /// A solid box standing on the floor.
     Obstacle,
+    /// 2-D: a solid polygon (`vertices_m`), e.g. a plane beach.
+    Polygon,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -439,8 +441,14 @@ pub enum WallKind {
 pub struct Wall {
     #[serde(rename = "type")]
     pub kind: WallKind,
+    /// Boxes (tank, obstacle): the inner faces of a tank, the faces of an obstacle.
+    #[serde(default)]
     pub min_m: Vec<f64>,
+    #[serde(default)]
     pub max_m: Vec<f64>,
+    /// Polygon: its corners [x, z] in order, at least 3.
+    #[serde(default)]
+    pub vertices_m: Vec<Vec<f64>>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -637,7 +645,14 @@ impl Scene {
             check_box(&format!("fluid_block[{i}]"), &b.min_m, &b.max_m, d)?;
         }
         for (i, w) in self.walls.iter().enumerate() {
-            check_box(&format!("wall[{i}]"), &w.min_m, &w.max_m, d)?;
+            if w.kind == WallKind::Polygon {
+                check_polygon(i, w, d)?;
+            } else {
+                check_box(&format!("wall[{i}]"), &w.min_m, &w.max_m, d)?;
+                if !w.vertices_m.is_empty() {
+                    return Err(invalid(format!("wall[{i}].vertices_m"), "only a polygon wall has vertices"));
+                }
+            }
         }
         if let Some(site) = &self.site {
             if d != 3 {
@@ -752,6 +767,52 @@ fn non_negative(key: &str, v: f64) -> Result<(), Invalid> {
 
 fn finite_all(key: &str, v: &[f64]) -> Result<(), Invalid> {
     if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err(invalid(key, "must hold finite numbers")) }
+}
+
+/// A polygon wall: 2-D, at least 3 finite corners, no box keys, a non-zero area and no
+/// two edges crossing.
+fn check_polygon(i: usize, w: &Wall, d: usize) -> Result<(), Invalid> {
+    let key = |k: &str| format!("wall[{i}].{k}");
+    if d != 2 {
+        return Err(invalid(key("type"), "a polygon wall is 2-D (3-D solids are a [site]'s meshes and terrain)"));
+    }
+    if !w.min_m.is_empty() || !w.max_m.is_empty() {
+        return Err(invalid(key("min_m"), "a polygon wall has vertices_m, not min_m/max_m"));
+    }
+    let v = &w.vertices_m;
+    if v.len() < 3 {
+        return Err(invalid(key("vertices_m"), format!("needs at least 3 corners, found {}", v.len())));
+    }
+    if let Some(c) = v.iter().position(|c| c.len() != 2 || !c.iter().all(|x| x.is_finite())) {
+        return Err(invalid(key("vertices_m"), format!("corner {c} must be two finite numbers [x, z]")));
+    }
+    let area: f64 = (0..v.len())
+        .map(|k| {
+            let (a, b) = (&v[k], &v[(k + 1) % v.len()]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum();
+    if area.abs() < 1e-12 {
+        return Err(invalid(key("vertices_m"), "the polygon has no area"));
+    }
+    let n = v.len();
+    let cross = |o: &[f64], a: &[f64], b: &[f64]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    for e in 0..n {
+        for f in e + 2..n {
+            if e == 0 && f == n - 1 {
+                continue; // adjacent through the closing edge
+            }
+            let (p, q, r, s) = (&v[e], &v[(e + 1) % n], &v[f], &v[(f + 1) % n]);
+            let (d1, d2, d3, d4) = (cross(p, q, r), cross(p, q, s), cross(r, s, p), cross(r, s, q));
+            if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+                return Err(invalid(
+                    key("vertices_m"),
+                    format!("edges {e} and {f} cross: the polygon intersects itself"),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn check_box(prefix: &str, min: &[f64], max: &[f64], d: usize) -> Result<(), Invalid> {

@@ -8,7 +8,7 @@ use eisph_geometry::building::Building;
 use eisph_geometry::mesh::Mesh;
 use eisph_geometry::terrain::{Terrain, TerrainError};
 use eisph_physics::PressureModel;
-use eisph_physics::boundary::{Growth, SiteWalls, WallSet, WallSource, dependency_reach};
+use eisph_physics::boundary::{Growth, PolygonWalls, SiteWalls, WallSet, WallSource, dependency_reach};
 use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, block_sites, wall_layers};
 use eisph_physics::inflow::Inflow;
 use eisph_physics::neighbours::CellGrid;
@@ -155,10 +155,16 @@ pub fn wall_set<const D: usize>(scene: &Scene, params: &Params, base: u64) -> Re
     let mut next = base;
     let mut set = WallSet::default();
     for (i, w) in scene.walls.iter().enumerate() {
+        if w.kind == WallKind::Polygon {
+            let walls = polygon_walls(scene, w, dx, layers, next);
+            next = walls.end_id();
+            set.sources.push(WallSource::Polygon(Arc::new(walls)));
+            continue;
+        }
         let bx = aabb(&w.min_m, &w.max_m);
         let walls = match w.kind {
             WallKind::Tank => BoxWalls::tank(&bx, dx, layers, next),
-            WallKind::Obstacle => BoxWalls::obstacle(&bx, true, dx, layers, next),
+            WallKind::Obstacle | WallKind::Polygon => BoxWalls::obstacle(&bx, true, dx, layers, next),
         }
         .map_err(|source| SetupError::Geometry { file: file.clone(), what: format!("wall[{i}]"), source })?;
         next = walls.end_id();
@@ -168,6 +174,16 @@ pub fn wall_set<const D: usize>(scene: &Scene, params: &Params, base: u64) -> Re
         set.sources.push(WallSource::Site(Arc::new(site)));
     }
     Ok(set)
+}
+
+/// A polygon wall on the lattice of the scene's tank (its inner faces are the open
+/// region's), or on x = (k + ½) dx without one.
+pub fn polygon_walls(scene: &Scene, w: &crate::scene::Wall, dx: f64, layers: usize, base: u64) -> PolygonWalls {
+    let tank = scene.walls.iter().find(|t| t.kind == WallKind::Tank);
+    let origin = tank.map_or([0.0, 0.0], |t| [t.min_m[0], t.min_m[1]]);
+    let world = tank.map(|t| ([t.min_m[0], t.min_m[1]], [t.max_m[0], t.max_m[1]]));
+    let vertices = w.vertices_m.iter().map(|c| [c[0], c[1]]).collect();
+    PolygonWalls::new(vertices, dx, layers, origin, world, base)
 }
 
 /// The fluid particles of a scene: fluid blocks minus obstacles and minus the sites under
@@ -201,6 +217,14 @@ pub fn fluid_sites<const D: usize>(
     let file = scene.path.display().to_string();
     let obstacles: Vec<Aabb<D>> =
         scene.walls.iter().filter(|w| w.kind == WallKind::Obstacle).map(|w| aabb(&w.min_m, &w.max_m)).collect();
+    let polygons: Vec<&PolygonWalls> = walls
+        .sources
+        .iter()
+        .filter_map(|s| match s {
+            WallSource::Polygon(p) => Some(&**p),
+            _ => None,
+        })
+        .collect();
     let site = walls.site();
     let names = site_solid_keys(scene);
     let terrain = scene.site.as_ref().is_some_and(|s| s.terrain.is_some());
@@ -210,7 +234,7 @@ pub fn fluid_sites<const D: usize>(
         let mut scratch = Vec::new();
         let bx = aabb::<D>(&f.min_m, &f.max_m);
         let sites = block_sites(&bx, dx, |li, x| {
-            if obstacles.iter().any(|e| e.contains(x)) {
+            if obstacles.iter().any(|e| e.contains(x)) || polygons.iter().any(|p| p.contains([x[0], x[D - 1]])) {
                 return;
             }
             if let Some(site) = site {

@@ -35,6 +35,7 @@ use crate::particles::Particles;
 use crate::vector::Vector;
 use std::sync::Arc;
 
+pub use crate::polygon::PolygonWalls;
 pub use crate::site::SiteWalls;
 pub use crate::tiles::{Growth, Tile, tile_of};
 
@@ -43,6 +44,8 @@ pub use crate::tiles::{Growth, Tile, tile_of};
 pub enum WallSource<const D: usize> {
     Box(BoxWalls<D>),
     Site(Arc<SiteWalls>),
+    /// A 2-D polygon (a beach, a shore's section).
+    Polygon(Arc<PolygonWalls>),
 }
 
 /// Every boundary particle of a scene, as rules that make any tile of them on demand.
@@ -58,6 +61,7 @@ impl<const D: usize> WallSet<D> {
             match s {
                 WallSource::Box(b) => b.generate_all(out),
                 WallSource::Site(site) => site.generate_tiles(grid, &site.tiles(grid), out),
+                WallSource::Polygon(p) => p.generate_all(out),
             }
         }
     }
@@ -72,6 +76,7 @@ impl<const D: usize> WallSet<D> {
                     }
                 }
                 WallSource::Site(site) => site.generate_tiles(grid, tiles, out),
+                WallSource::Polygon(p) => p.generate_tiles(grid, tiles, out),
             }
         }
     }
@@ -97,6 +102,11 @@ impl<const D: usize> WallSet<D> {
                     add(&mut scratch);
                     continue;
                 }
+                (None, WallSource::Polygon(p)) => {
+                    p.generate_all(&mut scratch);
+                    add(&mut scratch);
+                    continue;
+                }
                 (None, WallSource::Site(site)) => {
                     all = site.tiles(grid);
                     &all[..]
@@ -106,6 +116,7 @@ impl<const D: usize> WallSet<D> {
                 match s {
                     WallSource::Box(b) => batch.iter().for_each(|&t| b.generate_tile(grid, t, &mut scratch)),
                     WallSource::Site(site) => site.generate_tiles(grid, batch, &mut scratch),
+                    WallSource::Polygon(p) => p.generate_tiles(grid, batch, &mut scratch),
                 }
                 add(&mut scratch);
             }
@@ -117,7 +128,7 @@ impl<const D: usize> WallSet<D> {
     pub fn site(&self) -> Option<&SiteWalls> {
         self.sources.iter().find_map(|s| match s {
             WallSource::Site(s) => Some(&**s),
-            WallSource::Box(_) => None,
+            WallSource::Box(_) | WallSource::Polygon(_) => None,
         })
     }
 
@@ -126,6 +137,7 @@ impl<const D: usize> WallSet<D> {
         self.union(|s| match s {
             WallSource::Box(b) => b.site_extremes(),
             WallSource::Site(site) => plan_box(site.site_extremes()),
+            WallSource::Polygon(p) => section_box(p.site_extremes()),
         })
     }
 
@@ -137,6 +149,7 @@ impl<const D: usize> WallSet<D> {
                 (bb.min, bb.max)
             }
             WallSource::Site(site) => plan_box(site.bounds()),
+            WallSource::Polygon(p) => section_box(p.bounds()),
         })
     }
 
@@ -150,6 +163,14 @@ impl<const D: usize> WallSet<D> {
             (a, b)
         })
     }
+}
+
+/// A polygon's 2-D box as a `D`-vector box (polygons exist in 2-D scenes only).
+fn section_box<const D: usize>((lo, hi): ([f64; 2], [f64; 2])) -> (Vector<D>, Vector<D>) {
+    (
+        Vector::from_slice(&lo[..D.min(2)]).unwrap_or(Vector::ZERO),
+        Vector::from_slice(&hi[..D.min(2)]).unwrap_or(Vector::ZERO),
+    )
 }
 
 /// A site's 3-D box as a `D`-vector box (sites exist in 3-D scenes only).

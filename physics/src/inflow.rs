@@ -311,9 +311,22 @@ impl<const D: usize> Inlet<D> {
                     }
                 }
                 Kind::Fluid => {
-                    if self.ahead(ps.pos[i]).is_some_and(|xi| xi < 0.0 && xi > -(self.layers as f64 + 1.0) * self.dx) {
+                    let Some(xi) = self.ahead(ps.pos[i]) else { continue };
+                    if xi >= 0.0 || xi < -(self.layers as f64 + 1.0) * self.dx {
+                        continue;
+                    }
+                    if state.1 < 0.0 {
+                        // the record's water flows out: so does the fluid behind the plane
                         *gone = true;
                         tally.removed += 1;
+                    } else {
+                        // inflow: the plane is a wall moving at u for the fluid, which
+                        // comes back onto it and moves no slower than it into the domain
+                        ps.pos[i][self.axis] = self.plane;
+                        let un = self.sign * ps.vel[i][self.axis];
+                        if un < state.1 {
+                            ps.vel[i][self.axis] = self.sign * state.1;
+                        }
                     }
                 }
                 _ => {}

@@ -19,6 +19,7 @@ pub mod lattice;
 pub mod neighbours;
 pub mod params;
 pub mod particles;
+pub mod polygon;
 pub mod probes;
 pub mod site;
 pub mod solver;
