@@ -215,6 +215,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
         let (wall_set, growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
+        solver.set_moving_walls(wall_set.moving());
         let (grid, border) = layout(&global, &slices.plan(rank));
         solver.sub.set_layout(grid, border);
         let in_process = comm.backend() == "in-process";

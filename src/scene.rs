@@ -427,6 +427,10 @@ pub enum WallKind {
     Tank,
     /// A solid box standing on the floor.
     Obstacle,
+    /// A wave maker: a paddle box standing on the floor of a tank, spanning its width, that
+    /// moves along +x by its `motion` (made like an obstacle, at least twice the boundary
+    /// thickness from back to front).
+    Piston,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -436,6 +440,34 @@ pub struct Wall {
     pub kind: WallKind,
     pub min_m: Vec<f64>,
     pub max_m: Vec<f64>,
+    /// Pistons: how the paddle moves.
+    #[serde(default)]
+    pub motion: Option<WallMotion>,
+}
+
+/// `wall.motion`: a piston's prescribed displacement along +x.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum WallMotion {
+    /// Goring's (1978) solitary wave of height `height_m` in still water `depth_m` deep
+    /// ([`eisph_physics::piston`]), from `start_s` on.
+    Solitary {
+        height_m: f64,
+        depth_m: f64,
+        #[serde(default)]
+        start_s: f64,
+    },
+}
+
+impl WallMotion {
+    /// The paddle's motion under gravity `g`.
+    pub fn piston(&self, g: f64) -> eisph_physics::piston::PistonMotion {
+        match *self {
+            WallMotion::Solitary { height_m, depth_m, start_s } => {
+                eisph_physics::piston::PistonMotion::solitary(height_m, depth_m, g, start_s)
+            }
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -633,6 +665,7 @@ impl Scene {
         }
         for (i, w) in self.walls.iter().enumerate() {
             check_box(&format!("wall[{i}]"), &w.min_m, &w.max_m, d)?;
+            self.check_piston(i, w)?;
         }
         if let Some(site) = &self.site {
             if d != 3 {
@@ -714,6 +747,60 @@ impl Scene {
 }
 
 impl Scene {
+    /// A piston has a motion (and only a piston), a wave the method makes, the EISPH
+    /// solver with extrapolated walls (the stages that take a wall's motion), and a tank
+    /// whose floor it stands on and whose width it spans over its whole stroke.
+    fn check_piston(&self, i: usize, w: &Wall) -> Result<(), Invalid> {
+        let key = |k: &str| format!("wall[{i}].{k}");
+        let motion = match (w.kind, &w.motion) {
+            (WallKind::Piston, Some(m)) => m,
+            (WallKind::Piston, None) => return Err(invalid(key("type"), "a piston needs a `motion`")),
+            (_, Some(_)) => return Err(invalid(key("motion"), "only a `type = \"piston\"` wall moves")),
+            (_, None) => return Ok(()),
+        };
+        let WallMotion::Solitary { height_m, depth_m, start_s } = *motion;
+        positive(&key("motion.height_m"), height_m)?;
+        positive(&key("motion.depth_m"), depth_m)?;
+        non_negative(&key("motion.start_s"), start_s)?;
+        if height_m > 0.6 * depth_m {
+            return Err(invalid(
+                key("motion.height_m"),
+                format!(
+                    "H/d = {:.3} is above 0.6: Goring's piston makes no steady solitary wave that high",
+                    height_m / depth_m
+                ),
+            ));
+        }
+        if self.pressure.solver != PressureSolver::Eisph || self.pressure.wall != WallPressure::Extrapolated {
+            return Err(invalid(
+                key("type"),
+                "a piston needs pressure.solver = \"eisph\" with pressure.wall = \"extrapolated\" (the stages that take a wall's motion)",
+            ));
+        }
+        let d = self.simulation.dimension;
+        let stroke = motion.piston(self.fluid.gravity_m_s2).stroke();
+        let fits = |t: &Wall| {
+            let width =
+                (1..d - 1).all(|k| (w.min_m[k] - t.min_m[k]).abs() < 1e-9 && (w.max_m[k] - t.max_m[k]).abs() < 1e-9);
+            t.kind == WallKind::Tank
+                && w.min_m[0] >= t.min_m[0]
+                && w.max_m[0] + stroke <= t.max_m[0]
+                && (w.min_m[d - 1] - t.min_m[d - 1]).abs() < 1e-9
+                && width
+        };
+        if !self.walls.iter().any(fits) {
+            return Err(invalid(
+                key("min_m"),
+                format!(
+                    "a piston stands on a tank's floor (min_m[{}] = the tank's), spans its width{} and stays inside it over its stroke of {stroke:.4} m (max_m[0] + stroke ≤ the tank's max_m[0])",
+                    d - 1,
+                    if d == 3 { " (min_m[1], max_m[1] = the tank's)" } else { "" },
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn exists(&self, key: &str, file: &Path) -> Result<(), Invalid> {
         let f = self.resolve(file);
         if f.is_file() { Ok(()) } else { Err(invalid(key, format!("{} does not exist", f.display()))) }

@@ -157,11 +157,28 @@ pub fn wall_set<const D: usize>(scene: &Scene, params: &Params, base: u64) -> Re
         let bx = aabb(&w.min_m, &w.max_m);
         let walls = match w.kind {
             WallKind::Tank => BoxWalls::tank(&bx, dx, layers, next),
-            WallKind::Obstacle => BoxWalls::obstacle(&bx, true, dx, layers, next),
+            WallKind::Obstacle | WallKind::Piston => BoxWalls::obstacle(&bx, true, dx, layers, next),
         }
         .map_err(|source| SetupError::Geometry { file: file.clone(), what: format!("wall[{i}]"), source })?;
         next = walls.end_id();
-        set.sources.push(WallSource::Box(walls));
+        match w.motion {
+            Some(motion) => {
+                // the dummies behind the face the water sees take its pressure: as many
+                // layers again behind them before the back face's own
+                let n = bx.lattice_dims(dx).map_or(0, |n| n[0]);
+                if n < 2 * layers as i64 {
+                    return Err(SetupError::Scene(scene.error_at(
+                        &format!("wall[{i}].max_m"),
+                        format!(
+                            "wall[{i}]: a piston {n} particle(s) thick along x at dx = {dx} m; it needs {} (twice the boundary thickness)",
+                            2 * layers
+                        ),
+                    )));
+                }
+                set.sources.push(WallSource::Piston(walls, motion.piston(params.gravity)));
+            }
+            None => set.sources.push(WallSource::Box(walls)),
+        }
     }
     if let Some(site) = site_walls(scene, params, next)? {
         set.sources.push(WallSource::Site(Arc::new(site)));
@@ -199,7 +216,7 @@ pub fn fluid_sites<const D: usize>(
     let dx = params.dx;
     let file = scene.path.display().to_string();
     let obstacles: Vec<Aabb<D>> =
-        scene.walls.iter().filter(|w| w.kind == WallKind::Obstacle).map(|w| aabb(&w.min_m, &w.max_m)).collect();
+        scene.walls.iter().filter(|w| w.kind != WallKind::Tank).map(|w| aabb(&w.min_m, &w.max_m)).collect();
     let site = walls.site();
     let names = site_solid_keys(scene);
     let terrain = scene.site.as_ref().is_some_and(|s| s.terrain.is_some());
@@ -365,6 +382,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
             let ahead = WALL_TILES_AHEAD as f64 * grid.edge();
             let tiles = growth.grow(&grid, &wet, reach, ahead);
             setup.walls.generate_tiles(&grid, &tiles, &mut particles);
+            setup.walls.generate_moving(&mut particles);
             setup.growth = Some(growth);
         }
     }
@@ -385,5 +403,7 @@ pub fn fluid_ids<const D: usize>(scene: &Scene, params: &Params) -> u64 {
 /// [`crate::driver::Run`]).
 pub fn solver<const D: usize>(scene: &Scene) -> Result<(Solver<D>, Domain<D>), SetupError> {
     let s = build::<D>(scene)?;
-    Ok((Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi), s.domain))
+    let mut solver = Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi);
+    solver.set_moving_walls(s.walls.moving());
+    Ok((solver, s.domain))
 }

@@ -28,10 +28,15 @@
 //! R plus the distance the fastest particle travels before the next check, and never
 //! another. Wall particles with no fluid within r_c are idle: they take no neighbour list,
 //! so no stage does work for them ([`crate::subdomain`]).
+//!
+//! **Pistons** ([`WallSource::Piston`]) are obstacle boxes that move ([`crate::piston`]):
+//! their particles are made at the start, all of them, lazy walls or not, and never by
+//! tiles (a tile's particles would sit where the piston was).
 
 use crate::geometry::BoxWalls;
 use crate::neighbours::CellGrid;
 use crate::particles::Particles;
+use crate::piston::{MovingWalls, PistonMotion};
 use crate::vector::Vector;
 use std::sync::Arc;
 
@@ -43,6 +48,8 @@ pub use crate::tiles::{Growth, Tile, tile_of};
 pub enum WallSource<const D: usize> {
     Box(BoxWalls<D>),
     Site(Arc<SiteWalls>),
+    /// A box moving rigidly along +x by its motion (made eagerly, see the module doc).
+    Piston(BoxWalls<D>, PistonMotion),
 }
 
 /// Every boundary particle of a scene, as rules that make any tile of them on demand.
@@ -56,13 +63,32 @@ impl<const D: usize> WallSet<D> {
     pub fn generate_all(&self, grid: &CellGrid<D>, out: &mut Particles<D>) {
         for s in &self.sources {
             match s {
-                WallSource::Box(b) => b.generate_all(out),
+                WallSource::Box(b) | WallSource::Piston(b, _) => b.generate_all(out),
                 WallSource::Site(site) => site.generate_tiles(grid, &site.tiles(grid), out),
             }
         }
     }
 
-    /// Makes the boundary particles that lie in `tiles`.
+    /// Makes every particle of the moving walls (what lazy walls make at the start besides
+    /// the tiles).
+    pub fn generate_moving(&self, out: &mut Particles<D>) {
+        for s in &self.sources {
+            if let WallSource::Piston(b, _) = s {
+                b.generate_all(out);
+            }
+        }
+    }
+
+    /// The moving walls, by id range, for the solver.
+    pub fn moving(&self) -> Vec<MovingWalls> {
+        let piston = |s: &WallSource<D>| match s {
+            WallSource::Piston(b, motion) => Some(MovingWalls { ids: b.ids(), motion: *motion }),
+            _ => None,
+        };
+        self.sources.iter().filter_map(piston).collect()
+    }
+
+    /// Makes the boundary particles that lie in `tiles` (pistons: none).
     pub fn generate_tiles(&self, grid: &CellGrid<D>, tiles: &[Tile], out: &mut Particles<D>) {
         for s in &self.sources {
             match s {
@@ -72,12 +98,13 @@ impl<const D: usize> WallSet<D> {
                     }
                 }
                 WallSource::Site(site) => site.generate_tiles(grid, tiles, out),
+                WallSource::Piston(..) => {}
             }
         }
     }
 
-    /// Counts by kind of the particles [`WallSet::generate_tiles`] (`Some`) or
-    /// [`WallSet::generate_all`] (`None`) would make, a batch of tiles at a time, holding
+    /// Counts by kind of the particles [`WallSet::generate_tiles`] and
+    /// [`WallSet::generate_moving`] (`Some`) or [`WallSet::generate_all`] (`None`) would make, a batch of tiles at a time, holding
     /// none of them (`eisph check` on scenes too large to build).
     pub fn count(&self, grid: &CellGrid<D>, tiles: Option<&[Tile]>) -> [usize; 3] {
         let mut counts = [0usize; 3];
@@ -91,8 +118,7 @@ impl<const D: usize> WallSet<D> {
         for s in &self.sources {
             let all;
             let tiles = match (tiles, s) {
-                (Some(t), _) => t,
-                (None, WallSource::Box(b)) => {
+                (_, WallSource::Piston(b, _)) | (None, WallSource::Box(b)) => {
                     b.generate_all(&mut scratch);
                     add(&mut scratch);
                     continue;
@@ -101,11 +127,13 @@ impl<const D: usize> WallSet<D> {
                     all = site.tiles(grid);
                     &all[..]
                 }
+                (Some(t), _) => t,
             };
             for batch in tiles.chunks(4096) {
                 match s {
                     WallSource::Box(b) => batch.iter().for_each(|&t| b.generate_tile(grid, t, &mut scratch)),
                     WallSource::Site(site) => site.generate_tiles(grid, batch, &mut scratch),
+                    WallSource::Piston(..) => {}
                 }
                 add(&mut scratch);
             }
@@ -117,14 +145,14 @@ impl<const D: usize> WallSet<D> {
     pub fn site(&self) -> Option<&SiteWalls> {
         self.sources.iter().find_map(|s| match s {
             WallSource::Site(s) => Some(&**s),
-            WallSource::Box(_) => None,
+            _ => None,
         })
     }
 
     /// The centres of the extreme sites any source can make a particle at, per axis.
     pub fn site_extremes(&self) -> Option<(Vector<D>, Vector<D>)> {
         self.union(|s| match s {
-            WallSource::Box(b) => b.site_extremes(),
+            WallSource::Box(b) | WallSource::Piston(b, _) => b.site_extremes(),
             WallSource::Site(site) => plan_box(site.site_extremes()),
         })
     }
@@ -132,7 +160,7 @@ impl<const D: usize> WallSet<D> {
     /// The box of every particle the set can make [m].
     pub fn bounds(&self) -> Option<(Vector<D>, Vector<D>)> {
         self.union(|s| match s {
-            WallSource::Box(b) => {
+            WallSource::Box(b) | WallSource::Piston(b, _) => {
                 let bb = b.bounds();
                 (bb.min, bb.max)
             }

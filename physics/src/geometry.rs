@@ -220,6 +220,11 @@ impl<const D: usize> BoxWalls<D> {
         Ok(Self { rule: BoxRule::Obstacle { on_floor }, b: *b, dx, layers: layers as i64, n, lo: [0; D], hi: n, base })
     }
 
+    /// The ids of the box's lattice, made or not.
+    pub fn ids(&self) -> std::ops::Range<u64> {
+        self.base..self.end_id()
+    }
+
     /// One past the last id of the box's lattice.
     pub fn end_id(&self) -> u64 {
         self.base + (0..D).map(|a| (self.hi[a] - self.lo[a]) as u64).product::<u64>()

@@ -18,6 +18,7 @@ pub mod lattice;
 pub mod neighbours;
 pub mod params;
 pub mod particles;
+pub mod piston;
 pub mod probes;
 pub mod site;
 pub mod solver;

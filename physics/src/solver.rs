@@ -16,6 +16,7 @@ use crate::isph::{self, Krylov, SolveReport};
 use crate::neighbours::CellGrid;
 use crate::params::{Params, PressureModel};
 use crate::particles::{Kind, Particles};
+use crate::piston::MovingWalls;
 use crate::stages::{self, Constants};
 use crate::subdomain::Subdomain;
 use crate::vector::Vector;
@@ -126,6 +127,8 @@ pub struct Solver<const D: usize> {
     pub(crate) wcsph_ready: bool,
     /// max |Δp| of the owned particles in the last Jacobi sweep [Pa].
     pub(crate) sweep_change: f64,
+    /// Wall particles whose motion is prescribed (pistons); the others are fixed.
+    pub(crate) moving: Vec<MovingWalls>,
 }
 
 /// max_i |new_i − old_i| over `old`'s entries.
@@ -172,6 +175,7 @@ impl<const D: usize> Solver<D> {
             solve_iterations: 0,
             wcsph_ready: false,
             sweep_change: 0.0,
+            moving: Vec::new(),
         }
     }
 
@@ -183,6 +187,11 @@ impl<const D: usize> Solver<D> {
     /// Run the stages on `pool` (default: the global rayon pool).
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
         self.pool = Some(pool);
+    }
+
+    /// Move these wall particles by their prescribed motion (EISPH; see [`Self::move_walls`]).
+    pub fn set_moving_walls(&mut self, moving: Vec<MovingWalls>) {
+        self.moving = moving;
     }
 
     /// Report every task and exchange to `recorder`.
@@ -270,6 +279,7 @@ impl<const D: usize> Solver<D> {
         let (mut stats, unstable) = match self.params.pressure {
             PressureModel::Eisph => {
                 self.density_predict(ex, g, dt)?;
+                self.prescribe_wall_velocity(dt);
                 self.source_sweep(ex, g, dt)?;
                 for _ in 1..self.params.sweeps.max(1) {
                     self.pressure_sweep(ex, g, dt)?;
@@ -297,6 +307,7 @@ impl<const D: usize> Solver<D> {
         if extremes[3] > 0.0 {
             return Err(unstable.unwrap_or(SolverError::UnstableElsewhere { step: self.steps }));
         }
+        self.move_walls(dt);
         self.time += dt;
         self.steps += 1;
         self.dt_next = self.params.dt_for(stats.max_speed, stats.max_accel);
@@ -311,6 +322,43 @@ impl<const D: usize> Solver<D> {
         stats.guarded = sums[2] as usize;
         self.last = stats;
         Ok(stats)
+    }
+
+    /// u*_w of moving wall and dummy particles, owned and halo: their velocity U(t + Δt) at
+    /// the end of the step (the predictor gave every wall u* = 0). The stages then read the
+    /// wall's acceleration over the step as (u*_w − u_w)/Δt ([`stages`]).
+    fn prescribe_wall_velocity(&mut self, dt: f64) {
+        let t = self.time + dt;
+        let ps = &self.sub.particles;
+        for m in &self.moving {
+            let mut u = Vector::<D>::ZERO;
+            u[0] = m.motion.velocity(t);
+            for i in 0..ps.len() {
+                if ps.kind[i] != Kind::Fluid && m.ids.contains(&ps.id[i]) {
+                    self.scratch.vel_star[i] = u;
+                }
+            }
+        }
+    }
+
+    /// Moves owned moving wall and dummy particles rigidly by X(t + Δt) − X(t) along x and
+    /// gives them the velocity U(t + Δt), both functions of time alone (the same bits on
+    /// every rank); the neighbour search then migrates them like fluid.
+    fn move_walls(&mut self, dt: f64) {
+        let (t0, t1) = (self.time, self.time + dt);
+        let n = self.sub.n_owned();
+        let ps = &mut self.sub.particles;
+        for m in &self.moving {
+            let shift = m.motion.displacement(t1) - m.motion.displacement(t0);
+            let mut u = Vector::<D>::ZERO;
+            u[0] = m.motion.velocity(t1);
+            for i in 0..n {
+                if ps.kind[i] != Kind::Fluid && m.ids.contains(&ps.id[i]) {
+                    ps.pos[i][0] += shift;
+                    ps.vel[i] = u;
+                }
+            }
+        }
     }
 
     pub(crate) fn exchange_error(&self, source: ExchangeError) -> SolverError {
@@ -424,7 +472,7 @@ impl<const D: usize> Solver<D> {
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
+        let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let vel_star = &self.scratch.vel_star;
         let halo = ex.has_halo();
         let mut x =
@@ -434,7 +482,7 @@ impl<const D: usize> Solver<D> {
             "source_sweep",
             blocks,
             (&mut self.scratch.source[..], &mut self.scratch.p_next[..]),
-            &|b, out| stages::source_sweep(&c, b, kind, pos, vel_star, rho, p, parent, g, dt, out),
+            &|b, out| stages::source_sweep(&c, b, kind, pos, (vel, vel_star), rho, p, parent, g, dt, out),
             exchange,
         );
         self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
@@ -450,7 +498,7 @@ impl<const D: usize> Solver<D> {
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
+        let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let (vel_star, source) = (&self.scratch.vel_star[..], &self.scratch.source[..]);
         let halo = ex.has_halo();
         let mut x = |b: &mut [f64], h: &mut [f64]| ex.exchange_f64(Field::Pressure, b, h);
@@ -460,7 +508,7 @@ impl<const D: usize> Solver<D> {
             blocks,
             &mut self.scratch.p_next[..],
             &|b, out: &mut [f64]| {
-                stages::pressure_sweep(&c, b, kind, pos, rho, p, (vel_star, source), parent, g, dt, out)
+                stages::pressure_sweep(&c, b, kind, pos, rho, p, (vel, vel_star, source), parent, g, dt, out)
             },
             exchange,
         );

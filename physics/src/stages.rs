@@ -10,7 +10,8 @@
 //! 2. predict        u*_i = u_i + Δt (⟨ν∇²u⟩_i + g),
 //!                   ⟨ν∇²u⟩_i = Σ_j m_j (2ν/ρ0) (r_ij·∇W_ij)/(r_ij² + η²) (u_i − u_j)
 //!                   (laminar Morris et al. 1997 form with ρ_j ≈ ρ0, so that it shares
-//!                   the density pass; walls are fixed, u* = 0)
+//!                   the density pass); walls: u*_w = 0, a moving wall's velocity at the
+//!                   end of the step (set by the solver), and a_w = (u*_w − u_w)/Δt
 //! 3. source term    ⟨∇·u*⟩_i = (1/ρ_i) Σ_j m_j (u*_j − u*_i)·∇W_ij,
 //!                   B_i = (ρ0/Δt) ⟨∇·u*⟩_i + α (ρ0 − ⟨ρ_i⟩)/Δt²                  [A12 eq. 5]
 //! 4. pressure sweep a_ij = −2 m_j (r_ij·∇W_ij) / (ρ0 (r_ij² + η²)) > 0,
@@ -23,18 +24,18 @@
 //!                   ⟨ρ_i⟩/ρ0 < β gets p_i = 0; p < 0 clamped unless allowed.
 //!    wall particles (the default, `WallPressure::Extrapolated`), from the fluid
 //!                   neighbours f of the previous sweep:
-//!                   p_w = Σ_f W_wf (p_f + ρ0 g·(x_w − x_f)) / Σ_f W_wf
+//!                   p_w = Σ_f W_wf (p_f + ρ0 (g − a_w)·(x_w − x_f)) / Σ_f W_wf
 //!                                                       [Adami et al. 2012, eq. 27]
-//!                   (fixed walls: the wall acceleration term is zero); 0 when dry (no
-//!                   fluid neighbour). A fluid row then takes its wall and dummy
-//!                   neighbours b as p̃_b = p_i + ρ0 g·(x_b − x_i) — the Neumann condition
-//!                   ∂p/∂n = ρ0 g·n this extrapolation stands for — implicitly in p_i:
+//!                   (a_w = 0 for fixed walls); 0 when dry (no fluid neighbour). A fluid
+//!                   row then takes its wall and dummy neighbours b as p̃_b = p_i +
+//!                   ρ0 (g − a_b)·(x_b − x_i) — the Neumann condition ∂p/∂n = ρ0 (g − a_b)·n
+//!                   this extrapolation stands for — implicitly in p_i (g here for short):
 //!                   p_i ← (Σ_f a_if p_f + ρ0 Σ_b a_ib g·(x_b − x_i) − B_i)
 //!                          / (max(Σ_j a_ij, A0) − Σ_b a_ib).
 //!                   With `WallPressure::Solved` wall particles take a row of the
 //!                   pressure equation like fluid [A12] and fluid rows read their p.
-//!    dummies        p_d = p_w + ρ0 g·(x_d − x_w) of their wall particle w at the previous
-//!                   sweep, 0 while p_w = 0 (a dry wall).
+//!    dummies        p_d = p_w + ρ0 (g − a_d)·(x_d − x_w) of their wall particle w at the
+//!                   previous sweep, 0 while p_w = 0 (a dry wall).
 //! 5. correction     u_i = u*_i − Δt Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij,  x_i += Δt u_i.
 //! ```
 //!
@@ -194,7 +195,8 @@ pub fn density_predict<const D: usize>(
     }
 }
 
-/// The pressure of dummy `i` from its wall particle's pressure of the previous sweep.
+/// The pressure of dummy `i` from its wall particle's pressure of the previous sweep, with
+/// `g` the gravity less the dummy's acceleration.
 #[inline]
 fn dummy_pressure<const D: usize>(
     c: &Constants,
@@ -205,6 +207,23 @@ fn dummy_pressure<const D: usize>(
     g: Vector<D>,
 ) -> f64 {
     if p[w] != 0.0 { c.clamp(p[w] + c.rho0 * g.dot(pos[i] - pos[w])) } else { 0.0 }
+}
+
+/// The walls' velocities over a step: u_w at its start, u*_w at its end (zero for fixed
+/// walls, whose terms below then keep their bits).
+#[derive(Clone, Copy)]
+pub struct WallMotion<'a, const D: usize> {
+    pub vel: &'a [Vector<D>],
+    pub vel_star: &'a [Vector<D>],
+    pub dt: f64,
+}
+
+impl<const D: usize> WallMotion<'_, D> {
+    /// a_w = (u*_w − u_w)/Δt of boundary particle `w`.
+    #[inline]
+    fn acc(&self, w: usize) -> Vector<D> {
+        (self.vel_star[w] - self.vel[w]) * (1.0 / self.dt)
+    }
 }
 
 /// The acceleration a fluid particle moving at `u_star` has against the wall whose
@@ -229,7 +248,8 @@ pub fn mirror_acceleration<const D: usize>(
 
 /// The pressure of wall particle `li` of the block extrapolated from its fluid neighbours'
 /// pressures `p` (the previous sweep) [Adami et al. 2012, eq. 27], with each fluid
-/// particle's [`mirror_acceleration`] towards the wall; 0 when it has none.
+/// particle's [`mirror_acceleration`] towards the wall in the wall's frame (velocity u*_w,
+/// gravity g − a_w); 0 when it has none.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn extrapolated_wall_pressure<const D: usize>(
@@ -239,11 +259,12 @@ fn extrapolated_wall_pressure<const D: usize>(
     kind: &[Kind],
     pos: &[Vector<D>],
     p: &[f64],
-    vel_star: &[Vector<D>],
+    m: &WallMotion<'_, D>,
     g: Vector<D>,
     dt: f64,
 ) -> f64 {
-    let xw = pos[nb.range().start + li];
+    let iw = nb.range().start + li;
+    let (xw, uw, g) = (pos[iw], m.vel_star[iw], g - m.acc(iw));
     let into_wall = -wall_normal(c, nb, li, kind, pos);
     let (mut sum_w, mut sum_wp) = (0.0, 0.0);
     for &j in nb.of(li) {
@@ -251,7 +272,7 @@ fn extrapolated_wall_pressure<const D: usize>(
         if kind[j] == Kind::Fluid {
             let r = xw - pos[j];
             let w = c.kernel.w(r.norm());
-            let a = mirror_acceleration(c, into_wall, vel_star[j], g, dt);
+            let a = mirror_acceleration(c, into_wall, m.vel_star[j] - uw, g, dt);
             sum_w += w;
             sum_wp += w * (p[j] + c.rho0 * a.dot(r)); // [Adami 2012 eq. 27]
         }
@@ -278,24 +299,30 @@ struct RowSums<const D: usize> {
     mirrored: f64,
     offset: Vector<D>,
     towards_wall: Vector<D>,
+    /// Σ_b a_ib u*_b and Σ_b a_ib a_b over the same neighbours (the walls' motion).
+    motion: [Vector<D>; 2],
 }
 
 impl<const D: usize> RowSums<D> {
     fn new() -> Self {
-        Self { a: 0.0, ap: 0.0, mirrored: 0.0, offset: Vector::ZERO, towards_wall: Vector::ZERO }
+        let zero = Vector::ZERO;
+        Self { a: 0.0, ap: 0.0, mirrored: 0.0, offset: zero, towards_wall: zero, motion: [zero; 2] }
     }
 
     /// Adds neighbour j of row i: r = x_i − x_j, F(|r|). With extrapolated walls a fluid
     /// row sees a wall or dummy neighbour b as p̃_b = p_i + ρ0 a_i·(x_b − x_i), the Neumann
     /// condition ∂p/∂n = ρ0 a_i·n that the extrapolation stands for, taken implicitly in
-    /// p_i; a_i, the particle's [`mirror_acceleration`], is added by [`Self::finish`].
+    /// p_i; a_i, the particle's [`mirror_acceleration`] in the frame of the walls (moving at
+    /// `mirror`'s u*_b, accelerating at its a_b), is added by [`Self::finish`].
     #[inline]
-    fn add(&mut self, a: f64, p_j: f64, mirror: bool, r: Vector<D>, f: f64) {
+    fn add(&mut self, a: f64, p_j: f64, mirror: Option<(Vector<D>, Vector<D>)>, r: Vector<D>, f: f64) {
         self.a += a;
-        if mirror {
+        if let Some((u_b, a_b)) = mirror {
             self.mirrored += a;
             self.offset -= r * a;
             self.towards_wall += r * f;
+            self.motion[0] += u_b * a;
+            self.motion[1] += a_b * a;
         } else {
             self.ap += a * p_j;
         }
@@ -307,7 +334,8 @@ impl<const D: usize> RowSums<D> {
         if self.mirrored > 0.0 {
             let n = self.towards_wall.norm();
             let into_wall = if n > 0.0 { self.towards_wall * (1.0 / n) } else { Vector::ZERO };
-            self.ap += c.rho0 * mirror_acceleration(c, into_wall, u_star, g, dt).dot(self.offset);
+            let [u_b, a_b] = self.motion.map(|v| v * (1.0 / self.mirrored));
+            self.ap += c.rho0 * mirror_acceleration(c, into_wall, u_star - u_b, g - a_b, dt).dot(self.offset);
         }
     }
 }
@@ -354,7 +382,7 @@ pub fn source_sweep<const D: usize>(
     nb: &BlockNeighbours,
     kind: &[Kind],
     pos: &[Vector<D>],
-    vel_star: &[Vector<D>],
+    (vel, vel_star): (&[Vector<D>], &[Vector<D>]),
     rho: &[f64],
     p: &[f64],
     parent_index: &[u32],
@@ -364,6 +392,7 @@ pub fn source_sweep<const D: usize>(
 ) {
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
+    let m = WallMotion { vel, vel_star, dt };
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
@@ -372,7 +401,7 @@ pub fn source_sweep<const D: usize>(
         match kind[i] {
             Kind::Dummy => {
                 source_out[li] = 0.0;
-                p_out[li] = dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity);
+                p_out[li] = dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity - m.acc(i));
                 continue;
             }
             Kind::Fluid => {
@@ -384,14 +413,14 @@ pub fn source_sweep<const D: usize>(
                     let r2 = r.norm2();
                     let f = k.f(r2.sqrt());
                     div += c.mass * (vel_star[j] - ui).dot(r * f);
-                    let mirror = mirror_walls && kind[j] != Kind::Fluid;
+                    let mirror = (mirror_walls && kind[j] != Kind::Fluid).then(|| (vel_star[j], m.acc(j)));
                     sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
                 }
                 sums.finish(c, ui, gravity, dt);
             }
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 source_out[li] = 0.0;
-                p_out[li] = extrapolated_wall_pressure(c, nb, li, kind, pos, p, vel_star, gravity, dt);
+                p_out[li] = extrapolated_wall_pressure(c, nb, li, kind, pos, p, &m, gravity, dt);
                 continue;
             }
             Kind::Wall => {
@@ -405,7 +434,7 @@ pub fn source_sweep<const D: usize>(
                         div += c.mass * vel_star[j].dot(n) * n.dot(r * f);
                         wet = true;
                     }
-                    sums.add(c.laplacian_weight(r2, f), p[j], false, r, f);
+                    sums.add(c.laplacian_weight(r2, f), p[j], None, r, f);
                 }
             }
         }
@@ -424,7 +453,7 @@ pub fn pressure_sweep<const D: usize>(
     pos: &[Vector<D>],
     rho: &[f64],
     p: &[f64],
-    (vel_star, source): (&[Vector<D>], &[f64]),
+    (vel, vel_star, source): (&[Vector<D>], &[Vector<D>], &[f64]),
     parent_index: &[u32],
     gravity: Vector<D>,
     dt: f64,
@@ -432,12 +461,13 @@ pub fn pressure_sweep<const D: usize>(
 ) {
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
+    let m = WallMotion { vel, vel_star, dt };
     for (li, i) in nb.range().enumerate() {
         out[li] = match kind[i] {
-            Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity),
+            Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity - m.acc(i)),
             Kind::Fluid if c.free_surface(rho[i]) => 0.0,
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
-                extrapolated_wall_pressure(c, nb, li, kind, pos, p, vel_star, gravity, dt)
+                extrapolated_wall_pressure(c, nb, li, kind, pos, p, &m, gravity, dt)
             }
             _ => {
                 let xi = pos[i];
@@ -449,7 +479,7 @@ pub fn pressure_sweep<const D: usize>(
                     let r = xi - pos[j];
                     let r2 = r.norm2();
                     let f = k.f(r2.sqrt());
-                    let mirror = fluid && mirror_walls && kind[j] != Kind::Fluid;
+                    let mirror = (fluid && mirror_walls && kind[j] != Kind::Fluid).then(|| (vel_star[j], m.acc(j)));
                     sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
                     wet |= kind[j] == Kind::Fluid;
                 }
@@ -472,7 +502,8 @@ pub fn pressure_sweep<const D: usize>(
 /// ```text
 /// n = −Σ_b ∇W_ib / |Σ_b ∇W_ib| (b: wall and dummy neighbours; into the fluid),
 /// d = (x_i − x_w)·n (w: the nearest wall particle),
-/// u·n ← max(u·n, min(0, (dx/2 − d)/Δt))
+/// (u − u*_w)·n ← max((u − u*_w)·n, min(0, (dx/2 − d)/Δt))   (u*_w: w's velocity at the end
+///                                                           of the step, 0 for fixed walls)
 /// ```
 ///
 /// The pressure holds fluid off the walls wherever it acts; free-surface particles have
@@ -502,7 +533,7 @@ pub fn pressure_acceleration<const D: usize>(
         let pi = p[i] / (rho[i] * rho[i]);
         let mut grad = Vector::ZERO;
         let mut towards_boundary = Vector::ZERO;
-        let mut nearest_wall = (f64::INFINITY, Vector::ZERO);
+        let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
         for &j in nb.of(li) {
             let j = j as usize;
             let r = xi - pos[j];
@@ -512,7 +543,7 @@ pub fn pressure_acceleration<const D: usize>(
             if kind[j] != Kind::Fluid {
                 towards_boundary += r * f;
                 if kind[j] == Kind::Wall && r2 < nearest_wall.0 {
-                    nearest_wall = (r2, r);
+                    nearest_wall = (r2, r, j);
                 }
             }
         }
@@ -521,7 +552,7 @@ pub fn pressure_acceleration<const D: usize>(
         if nearest_wall.0.is_finite() && norm > 0.0 {
             let n = towards_boundary * (-1.0 / norm);
             let d = nearest_wall.1.dot(n);
-            let un = (vel_star[i] + acc * dt).dot(n);
+            let un = (vel_star[i] + acc * dt - vel_star[nearest_wall.2]).dot(n);
             let floor = ((c.wall_gap - d) / dt).min(0.0);
             if un < floor {
                 acc += n * ((floor - un) / dt);

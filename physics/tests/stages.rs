@@ -305,7 +305,7 @@ fn divergence<const D: usize>(
             bl,
             &ps.kind,
             &ps.pos,
-            &vel_star,
+            (&ps.vel, &vel_star),
             &rho,
             &ps.p,
             &parents,
