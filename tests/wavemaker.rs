@@ -24,15 +24,11 @@ fn scratch(tag: &str) -> PathBuf {
     out
 }
 
-/// The shipped case's paddle motion, (H, d) and the paddle's box.
-fn paddle(scene: &Scene) -> (PistonMotion, (f64, f64), (Vec<f64>, Vec<f64>)) {
+/// The shipped case's paddle motion, (H, d) and the paddle's box's max corner.
+fn paddle(scene: &Scene) -> (PistonMotion, (f64, f64), Vec<f64>) {
     let w = scene.walls.iter().find(|w| w.kind == eisph::scene::WallKind::Piston).expect("a piston");
     let eisph::scene::WallMotion::Solitary { height_m, depth_m, .. } = w.motion.expect("its motion");
-    (
-        w.motion.expect("motion").piston(scene.fluid.gravity_m_s2),
-        (height_m, depth_m),
-        (w.min_m.clone(), w.max_m.clone()),
-    )
+    (w.motion.expect("motion").piston(scene.fluid.gravity_m_s2), (height_m, depth_m), w.max_m.clone())
 }
 
 #[test]
@@ -64,7 +60,7 @@ fn the_paddle_starts_at_rest_moves_forward_and_makes_goring_s_stroke() {
 #[test]
 fn the_wave_at_ten_depths_has_the_height_asked_for() {
     let scene = case_with("piston_solitary_2d", &[]);
-    let (m, (h, d), (_, paddle_max)) = paddle(&scene);
+    let (m, (h, d), paddle_max) = paddle(&scene);
     let out = scratch("wave");
     let case = root().join("cases/piston_solitary_2d.toml");
     let started = std::time::Instant::now();
