@@ -498,6 +498,7 @@ mod tests {
             thickness: 0.03,
             tanks: vec![Aabb { min: Vector([0.0, 0.0]), max: Vector([0.73, 0.438]) }],
             obstacles: vec![Aabb { min: Vector([0.4, 0.0]), max: Vector([0.5, 0.1]) }],
+            polygons: Vec::new(),
             site: None,
             domain: Domain { lo: Vector([-0.1, -0.1]), hi: Vector([0.83, 0.6]) },
         }

@@ -231,6 +231,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let (wall_set, growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
         solver.set_inflow(built.inflow);
+        solver.set_moving_walls(wall_set.moving());
         let (grid, border) = layout(&global, &slices.plan(rank));
         solver.sub.set_layout(grid, border);
         let in_process = comm.backend() == "in-process";

@@ -164,11 +164,30 @@ pub fn wall_set<const D: usize>(scene: &Scene, params: &Params, base: u64) -> Re
         let bx = aabb(&w.min_m, &w.max_m);
         let walls = match w.kind {
             WallKind::Tank => BoxWalls::tank(&bx, dx, layers, next),
-            WallKind::Obstacle | WallKind::Polygon => BoxWalls::obstacle(&bx, true, dx, layers, next),
+            WallKind::Obstacle | WallKind::Polygon | WallKind::Piston => {
+                BoxWalls::obstacle(&bx, true, dx, layers, next)
+            }
         }
         .map_err(|source| SetupError::Geometry { file: file.clone(), what: format!("wall[{i}]"), source })?;
         next = walls.end_id();
-        set.sources.push(WallSource::Box(walls));
+        match w.motion {
+            Some(motion) => {
+                // the dummies behind the face the water sees take its pressure: as many
+                // layers again behind them before the back face's own
+                let n = bx.lattice_dims(dx).map_or(0, |n| n[0]);
+                if n < 2 * layers as i64 {
+                    return Err(SetupError::Scene(scene.error_at(
+                        &format!("wall[{i}].max_m"),
+                        format!(
+                            "wall[{i}]: a piston {n} particle(s) thick along x at dx = {dx} m; it needs {} (twice the boundary thickness)",
+                            2 * layers
+                        ),
+                    )));
+                }
+                set.sources.push(WallSource::Piston(walls, motion.piston(params.gravity)));
+            }
+            None => set.sources.push(WallSource::Box(walls)),
+        }
     }
     if let Some(site) = site_walls(scene, params, next)? {
         set.sources.push(WallSource::Site(Arc::new(site)));
@@ -215,8 +234,12 @@ pub fn fluid_sites<const D: usize>(
 ) -> Result<(), SetupError> {
     let dx = params.dx;
     let file = scene.path.display().to_string();
-    let obstacles: Vec<Aabb<D>> =
-        scene.walls.iter().filter(|w| w.kind == WallKind::Obstacle).map(|w| aabb(&w.min_m, &w.max_m)).collect();
+    let obstacles: Vec<Aabb<D>> = scene
+        .walls
+        .iter()
+        .filter(|w| matches!(w.kind, WallKind::Obstacle | WallKind::Piston))
+        .map(|w| aabb(&w.min_m, &w.max_m))
+        .collect();
     let polygons: Vec<&PolygonWalls> = walls
         .sources
         .iter()
@@ -396,6 +419,7 @@ pub fn build<const D: usize>(scene: &Scene) -> Result<Setup<D>, SetupError> {
             let ahead = WALL_TILES_AHEAD as f64 * grid.edge();
             let tiles = growth.grow(&grid, &wet, reach, ahead);
             setup.walls.generate_tiles(&grid, &tiles, &mut particles);
+            setup.walls.generate_moving(&mut particles);
             setup.growth = Some(growth);
         }
     }
@@ -418,5 +442,6 @@ pub fn solver<const D: usize>(scene: &Scene) -> Result<(Solver<D>, Domain<D>), S
     let s = build::<D>(scene)?;
     let mut solver = Solver::new(s.params, s.particles, Vector::ZERO, s.domain.lo, s.domain.hi);
     solver.set_inflow(s.inflow);
+    solver.set_moving_walls(s.walls.moving());
     Ok((solver, s.domain))
 }

@@ -17,6 +17,7 @@ use crate::isph::{self, Krylov, SolveReport};
 use crate::neighbours::CellGrid;
 use crate::params::{Params, PressureModel};
 use crate::particles::{Kind, Particles};
+use crate::piston::MovingWalls;
 use crate::stages::{self, Constants};
 use crate::subdomain::Subdomain;
 use crate::vector::Vector;
@@ -134,6 +135,8 @@ pub struct Solver<const D: usize> {
     pub(crate) inflow: Inflow<D>,
     /// What the open boundaries did on this subdomain in the last step.
     pub(crate) last_inflow: InflowTally,
+    /// Wall particles whose motion is prescribed (pistons); the others are fixed.
+    pub(crate) moving: Vec<MovingWalls>,
 }
 
 /// max_i |new_i − old_i| over `old`'s entries.
@@ -182,6 +185,7 @@ impl<const D: usize> Solver<D> {
             sweep_change: 0.0,
             inflow: Inflow::default(),
             last_inflow: InflowTally::default(),
+            moving: Vec::new(),
         }
     }
 
@@ -217,6 +221,11 @@ impl<const D: usize> Solver<D> {
 
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
         self.pool = Some(pool);
+    }
+
+    /// Move these wall particles by their prescribed motion (EISPH; see [`Self::move_walls`]).
+    pub fn set_moving_walls(&mut self, moving: Vec<MovingWalls>) {
+        self.moving = moving;
     }
 
     /// Report every task and exchange to `recorder`.
@@ -304,6 +313,7 @@ impl<const D: usize> Solver<D> {
         let (mut stats, unstable) = match self.params.pressure {
             PressureModel::Eisph => {
                 self.density_predict(ex, g, dt)?;
+                self.prescribe_wall_velocity(dt);
                 self.source_sweep(ex, g, dt)?;
                 for _ in 1..self.params.sweeps.max(1) {
                     self.pressure_sweep(ex, g, dt)?;
@@ -331,6 +341,7 @@ impl<const D: usize> Solver<D> {
         if extremes[3] > 0.0 {
             return Err(unstable.unwrap_or(SolverError::UnstableElsewhere { step: self.steps }));
         }
+        self.move_walls(dt);
         let t = self.time;
         self.time += dt;
         self.steps += 1;
@@ -362,6 +373,43 @@ impl<const D: usize> Solver<D> {
         };
         self.last = stats;
         Ok(stats)
+    }
+
+    /// u*_w of moving wall and dummy particles, owned and halo: their velocity U(t + Δt) at
+    /// the end of the step (the predictor gave every wall u* = 0). The stages then read the
+    /// wall's acceleration over the step as (u*_w − u_w)/Δt ([`stages`]).
+    fn prescribe_wall_velocity(&mut self, dt: f64) {
+        let t = self.time + dt;
+        let ps = &self.sub.particles;
+        for m in &self.moving {
+            let mut u = Vector::<D>::ZERO;
+            u[0] = m.motion.velocity(t);
+            for i in 0..ps.len() {
+                if ps.kind[i] != Kind::Fluid && m.ids.contains(&ps.id[i]) {
+                    self.scratch.vel_star[i] = u;
+                }
+            }
+        }
+    }
+
+    /// Moves owned moving wall and dummy particles rigidly by X(t + Δt) − X(t) along x and
+    /// gives them the velocity U(t + Δt), both functions of time alone (the same bits on
+    /// every rank); the neighbour search then migrates them like fluid.
+    fn move_walls(&mut self, dt: f64) {
+        let (t0, t1) = (self.time, self.time + dt);
+        let n = self.sub.n_owned();
+        let ps = &mut self.sub.particles;
+        for m in &self.moving {
+            let shift = m.motion.displacement(t1) - m.motion.displacement(t0);
+            let mut u = Vector::<D>::ZERO;
+            u[0] = m.motion.velocity(t1);
+            for i in 0..n {
+                if ps.kind[i] != Kind::Fluid && m.ids.contains(&ps.id[i]) {
+                    ps.pos[i][0] += shift;
+                    ps.vel[i] = u;
+                }
+            }
+        }
     }
 
     pub(crate) fn exchange_error(&self, source: ExchangeError) -> SolverError {
@@ -475,7 +523,7 @@ impl<const D: usize> Solver<D> {
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
+        let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let vel_star = &self.scratch.vel_star;
         let halo = ex.has_halo();
         let mut x =
@@ -485,7 +533,7 @@ impl<const D: usize> Solver<D> {
             "source_sweep",
             blocks,
             (&mut self.scratch.source[..], &mut self.scratch.p_next[..]),
-            &|b, out| stages::source_sweep(&c, b, kind, pos, vel_star, rho, p, parent, g, dt, out),
+            &|b, out| stages::source_sweep(&c, b, kind, pos, (vel, vel_star), rho, p, parent, g, dt, out),
             exchange,
         );
         self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
@@ -501,7 +549,7 @@ impl<const D: usize> Solver<D> {
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let n_owned = self.sub.n_owned();
         let (blocks, parent, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
+        let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let (vel_star, source) = (&self.scratch.vel_star[..], &self.scratch.source[..]);
         let halo = ex.has_halo();
         let mut x = |b: &mut [f64], h: &mut [f64]| ex.exchange_f64(Field::Pressure, b, h);
@@ -511,7 +559,7 @@ impl<const D: usize> Solver<D> {
             blocks,
             &mut self.scratch.p_next[..],
             &|b, out: &mut [f64]| {
-                stages::pressure_sweep(&c, b, kind, pos, rho, p, (vel_star, source), parent, g, dt, out)
+                stages::pressure_sweep(&c, b, kind, pos, rho, p, (vel, vel_star, source), parent, g, dt, out)
             },
             exchange,
         );
