@@ -176,7 +176,7 @@ fn encode(
     b
 }
 
-/// `"0=fluid 1=wall 2=dummy"`, stored beside the kind codes.
+/// `"0=fluid 1=wall 2=dummy 3=inlet"`, stored beside the kind codes.
 fn kind_legend() -> String {
     Kind::ALL.iter().map(|k| format!("{}={}", *k as u8, k.name())).collect::<Vec<_>>().join(" ")
 }
@@ -281,7 +281,7 @@ mod tests {
             let kind = file.dataset("kind").unwrap();
             assert_eq!(kind.dtype().unwrap(), DType::U8);
             assert_eq!(kind.read_u8().unwrap(), [0, 1, 2, 0, 1]);
-            assert_eq!(kind.attrs().unwrap()["values"], AttrValue::AsciiString("0=fluid 1=wall 2=dummy".into()));
+            assert_eq!(kind.attrs().unwrap()["values"], AttrValue::AsciiString("0=fluid 1=wall 2=dummy 3=inlet".into()));
             let mut names = file.root().datasets().unwrap();
             names.sort();
             assert_eq!(names, ["id", "kind", "p", "pos", "vel"], "one dataset per field");
