@@ -137,15 +137,22 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
         None
     };
     let made = start.map_or(every, |(c, _)| c);
-    let counts = Counts::of([n_fluid, made[1], made[2], 0]);
+    // the inlets' buffers at the start (and every inlet's record read and checked)
+    let inflow = crate::inflow::build::<D>(scene, &params)?;
+    let mut buffers = eisph_physics::Particles::<D>::default();
+    for inlet in &inflow.inlets {
+        inlet.initial(params.rho0, params.gravity_at(0.0), &mut buffers);
+    }
+    let counts = Counts::of([n_fluid, made[1], made[2], buffers.len()]);
     let mut r = String::new();
     let _ = writeln!(r, "scene        {} ({D}-D)", scene.path.display());
     let _ = writeln!(
         r,
-        "particles    {} fluid, {} wall, {} dummy, {} in all{}",
+        "particles    {} fluid, {} wall, {} dummy, {} inlet, {} in all{}",
         counts.fluid,
         counts.wall,
         counts.dummy,
+        counts.inlet,
         counts.total,
         if lazy { " at the start" } else { "" }
     );

@@ -21,7 +21,7 @@ use crate::setup::{self, Domain, SetupError};
 use eisph_decomposition::{DecompositionError, SliceGrid};
 use eisph_physics::boundary::{Growth, WallSet};
 use eisph_physics::inflow::InflowTally;
-use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats, Vector};
+use eisph_physics::{Particles, Solver, SolverError, StepStats, Vector};
 use eisph_ranks::{Decomposed, Split, decompose, layout, modelled_cost, owned_part};
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
 use eisph_runtime::{Comm, CommError, CommStats, Trace};
@@ -307,7 +307,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let grid = self.ex.global().clone();
         let ps = self.solver.particles();
         let n = self.solver.sub.n_owned();
-        let fluid = (0..n).filter(|&i| ps.kind[i] == Kind::Fluid).map(|i| ps.pos[i]);
+        let fluid = (0..n).filter(|&i| ps.kind[i].is_water()).map(|i| ps.pos[i]);
         let mut wet = growth.wet_bits(&grid, fluid);
         let comm = self.ex.comm();
         if comm.size() > 1 {

@@ -284,14 +284,20 @@ pub fn build<const D: usize>(scene: &Scene, params: &Params) -> Result<Inflow<D>
                 format!("{} slots per column, more than {MAX_SLOTS}", inlet.transverse * inlet.levels),
             ));
         }
-        if let Some(tank) = scene.walls.iter().find(|w| w.kind == WallKind::Tank) {
+        let basin = scene
+            .walls
+            .iter()
+            .find(|w| w.kind == WallKind::Tank)
+            .map(|t| (t.min_m[axis], t.max_m[axis]))
+            .or_else(|| scene.site.as_ref().map(|s| (s.min_m[axis], s.max_m[axis])));
+        if let Some((lo, hi)) = basin {
             let back = spec.plane_m - sign * layers as f64 * dx;
-            let inside = if sign > 0.0 { back >= tank.min_m[axis] - 1e-9 } else { back <= tank.max_m[axis] + 1e-9 };
+            let inside = if sign > 0.0 { back >= lo - 1e-9 } else { back <= hi + 1e-9 };
             if !inside {
                 return Err(err(
                     "plane_m",
                     format!(
-                        "the buffer ({layers} columns of {dx} m behind the plane, to {back:.4} m) does not fit in the tank"
+                        "the buffer ({layers} columns of {dx} m behind the plane, to {back:.4} m) does not fit in the tank or site"
                     ),
                 ));
             }

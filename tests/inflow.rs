@@ -114,3 +114,45 @@ fn inflow_is_bitwise_identical_on_any_number_of_ranks() {
         assert_eq!(differing, 0, "{differing} values of `{name}` differ between 1 and 3 ranks");
     }
 }
+
+/// Bad open-boundary input is refused with the file, line and key, exit code 2: a 3-D
+/// inlet without its span, an unknown direction, an inlet under another solver, a record
+/// whose time goes back (named by its own file and line), a buffer that does not fit.
+#[test]
+fn bad_inflow_input_is_located_and_exits_2() {
+    let dir = scratch("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let shipped = common::root().join("cases/inflow/bore_record.csv");
+    let source = "source = { type = \"record\", file = \"inflow/bore_record.csv\" }";
+    let base = std::fs::read_to_string(common::root().join("cases/bore_channel_2d.toml"))
+        .unwrap()
+        .replace(source, &format!("source = {{ type = \"record\", file = \"{}\" }}", shipped.display()));
+    let source = format!("source = {{ type = \"record\", file = \"{}\" }}", shipped.display());
+    let record = dir.join("record.csv");
+    std::fs::write(&record, "time_s,eta_m,u_m_s\n0.0,0.3,0.0\n1.0,0.31,0.1\n0.5,0.32,0.2\n").unwrap();
+    let cases = [
+        ("direction", base.replace("direction = \"+x\"", "direction = \"+y\""), "inflow[0].direction"),
+        ("solver", base.replace("solver = \"eisph\"", "solver = \"wcsph\""), "pressure.solver"),
+        ("span", base.replace("bed_m = 0.0", "bed_m = 0.0\nspan_m = [0.0, 1.0]"), "inflow[0].span_m"),
+        ("fit", base.replace("plane_m = 0.1", "plane_m = 0.02"), "inflow[0].plane_m"),
+        (
+            "record",
+            base.replace(&source, &format!("source = {{ type = \"record\", file = \"{}\" }}", record.display())),
+            "record.csv: line 4",
+        ),
+    ];
+    for (name, text, want) in cases {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_eisph"))
+            .args(["check", file.to_str().unwrap()])
+            .current_dir(common::root())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(want), "{name}: `{want}` not in: {err}");
+        assert!(err.contains(&format!("{name}.toml:")), "{name}: the scene file and line: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
