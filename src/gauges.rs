@@ -2,12 +2,13 @@
 //! (`gauges.csv`, rewritten atomically), and plotted against their reference data.
 
 use crate::output::write_atomic;
-use crate::plot::{Figure, Series, write_png};
+use crate::plot::{Figure, HeatMap, Series, write_heat_map, write_png};
 use crate::reference;
 use crate::scene::{Gauge, GaugeKind, ReferenceFormat, Scene};
 use crate::setup::Domain;
+use eisph_physics::Kind;
 use eisph_physics::particles::Codec;
-use eisph_physics::probes::{self, Region, Sample};
+use eisph_physics::probes::{self, PlanGrid, Region, Sample};
 use eisph_physics::{Solver, Vector};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -23,11 +24,16 @@ pub enum GaugeError {
     Reference(#[from] reference::ReferenceError),
 }
 
-/// One subdomain's contribution to the gauges at one time.
+/// One subdomain's contribution to the gauges at one time, one entry per gauge: the
+/// particles near it (in no order), and the extrema that are reduced with max or min (NaN:
+/// none here): `fronts` the largest x (front; run-up: the shoreline), `tops` the highest z
+/// (run-up), `cells` per plan cell the highest fluid and lowest wall centre (inundation).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LocalPart<const D: usize> {
     pub samples: Vec<Vec<Sample<D>>>,
     pub fronts: Vec<f64>,
+    pub tops: Vec<f64>,
+    pub cells: Vec<Vec<(f64, f64)>>,
 }
 
 impl<const D: usize> LocalPart<D> {
@@ -35,13 +41,22 @@ impl<const D: usize> LocalPart<D> {
     pub fn encode(&self) -> Vec<u8> {
         let mut out = Vec::new();
         (self.samples.len() as u64).put(&mut out);
-        for (s, f) in self.samples.iter().zip(&self.fronts) {
+        for (((s, f), t), cells) in self.samples.iter().zip(&self.fronts).zip(&self.tops).zip(&self.cells) {
             f.put(&mut out);
+            t.put(&mut out);
             (s.len() as u64).put(&mut out);
             for x in s {
                 x.id.put(&mut out);
+                x.kind.put(&mut out);
                 x.pos.put(&mut out);
+                x.vel.put(&mut out);
+                x.rho.put(&mut out);
                 x.p.put(&mut out);
+            }
+            (cells.len() as u64).put(&mut out);
+            for (a, b) in cells {
+                a.put(&mut out);
+                b.put(&mut out);
             }
         }
         out
@@ -58,31 +73,64 @@ impl<const D: usize> LocalPart<D> {
         let mut part = LocalPart::default();
         for _ in 0..n {
             part.fronts.push(f64::get(take(8)?)?);
+            part.tops.push(f64::get(take(8)?)?);
             let m = u64::get(take(8)?)? as usize;
-            let mut s = Vec::with_capacity(m);
+            let mut s = Vec::with_capacity(m.min(bytes.len()));
             for _ in 0..m {
                 let id = u64::get(take(8)?)?;
+                let kind = Kind::get(take(1)?)?;
                 let pos = Vector::<D>::get(take(8 * D)?)?;
+                let vel = Vector::<D>::get(take(8 * D)?)?;
+                let rho = f64::get(take(8)?)?;
                 let p = f64::get(take(8)?)?;
-                s.push(Sample { id, pos, p });
+                s.push(Sample { id, kind, pos, vel, rho, p });
             }
             part.samples.push(s);
+            let m = u64::get(take(8)?)? as usize;
+            let mut cells = Vec::with_capacity(m.min(bytes.len()));
+            for _ in 0..m {
+                cells.push((f64::get(take(8)?)?, f64::get(take(8)?)?));
+            }
+            part.cells.push(cells);
         }
         Some(part)
     }
 }
 
-/// One gauge, resolved for a dimension.
+/// One gauge, resolved for a dimension, with what it keeps over the run.
 struct Probe<const D: usize> {
     def: Gauge,
     at: Vector<D>,
+    /// Pressure: the sensor's face normal.
+    normal: Option<Vector<D>>,
+    /// Force: the box; run-up and inundation: the plan box (vertical entries 0).
+    lo: Vector<D>,
+    hi: Vector<D>,
+    /// Inundation: the plan grid and the largest depth of every cell so far.
+    plan: Option<PlanGrid<D>>,
+    max_depth: Vec<f64>,
+    /// Run-up: the highest fluid elevation so far (NaN before any fluid came).
+    peak: f64,
+}
+
+fn vector<const D: usize>(v: &[f64]) -> Vector<D> {
+    let mut x = Vector::ZERO;
+    for (k, c) in v.iter().enumerate().take(D) {
+        x[k] = *c;
+    }
+    x
+}
+
+/// Names of the components of a D-vector: x, z in 2-D (the x–z plane); x, y, z in 3-D.
+fn axes(d: usize) -> &'static [&'static str] {
+    if d == 2 { &["x", "z"] } else { &["x", "y", "z"] }
 }
 
 /// The gauges of a run and their recorded series.
 pub struct Gauges<const D: usize> {
     probes: Vec<Probe<D>>,
     z_range: (f64, f64),
-    /// (time, one value per gauge; NaN when undefined, e.g. a dry water-level gauge).
+    /// (time, every column's value, in [`Gauges::columns`] order).
     rows: Vec<(f64, Vec<f64>)>,
     scene_dir: PathBuf,
     rho0: f64,
@@ -95,11 +143,20 @@ impl<const D: usize> Gauges<D> {
             .gauges
             .iter()
             .map(|g| {
-                let mut at = Vector::ZERO;
-                for (k, v) in g.position_m.iter().enumerate().take(D) {
-                    at[k] = *v;
+                let lo = vector::<D>(g.min_m.as_deref().unwrap_or(&[]));
+                let hi = vector::<D>(g.max_m.as_deref().unwrap_or(&[]));
+                let plan =
+                    (g.kind == GaugeKind::Inundation).then(|| PlanGrid::covering(lo, hi, g.cell_m.unwrap_or(1.0)));
+                Probe {
+                    def: g.clone(),
+                    at: vector(&g.position_m),
+                    normal: g.normal.as_deref().map(vector),
+                    lo,
+                    hi,
+                    max_depth: plan.map_or(Vec::new(), |p| vec![0.0; p.n_cells()]),
+                    plan,
+                    peak: f64::NAN,
                 }
-                Probe { def: g.clone(), at }
             })
             .collect();
         Self {
@@ -116,74 +173,140 @@ impl<const D: usize> Gauges<D> {
         self.probes.is_empty()
     }
 
-    /// Column names of the CSV, with units.
-    pub fn columns(&self) -> Vec<String> {
-        self.probes
-            .iter()
-            .map(|p| match p.def.kind {
-                GaugeKind::Pressure => format!("{}_Pa", p.def.name),
-                GaugeKind::WaterLevel | GaugeKind::Front => format!("{}_m", p.def.name),
-            })
-            .collect()
+    /// The CSV columns of one gauge, with units (per metre of width in 2-D for forces).
+    fn gauge_columns(&self, p: &Probe<D>) -> Vec<String> {
+        let name = &p.def.name;
+        match p.def.kind {
+            GaugeKind::Pressure => vec![format!("{name}_Pa")],
+            GaugeKind::WaterLevel | GaugeKind::FlowDepth | GaugeKind::Front => vec![format!("{name}_m")],
+            GaugeKind::Velocity => {
+                let comps: &[&str] = if D == 2 { &["u", "w"] } else { &["u", "v", "w"] };
+                comps.iter().map(|c| format!("{name}_{c}_m_s")).collect()
+            }
+            GaugeKind::Force => {
+                let unit = if D == 2 { "N_m" } else { "N" };
+                axes(D).iter().map(|a| format!("{name}_F{a}_{unit}")).collect()
+            }
+            GaugeKind::Runup => {
+                let mut c = vec![format!("{name}_m")];
+                if p.def.shoreline {
+                    c.push(format!("{name}_shoreline_m"));
+                }
+                c
+            }
+            GaugeKind::Inundation => vec![format!("{name}_area_m2")],
+        }
     }
 
-    /// This subdomain's part of every gauge: the fluid particles near each probe (empty
-    /// for fronts) and the largest x of its fluid (NaN when it has none).
+    /// Column names of the CSV, with units, gauge by gauge.
+    pub fn columns(&self) -> Vec<String> {
+        self.probes.iter().flat_map(|p| self.gauge_columns(p)).collect()
+    }
+
+    /// This subdomain's part of every gauge (see [`LocalPart`]).
     pub fn local_part(&self, solver: &Solver<D>) -> LocalPart<D> {
         let c = solver.constants();
         let sub = &solver.sub;
-        let samples = self
-            .probes
-            .iter()
-            .map(|p| match p.def.kind {
-                GaugeKind::Front => Vec::new(),
-                GaugeKind::WaterLevel => probes::near(sub, c, Region::Vertical(p.at)),
-                GaugeKind::Pressure => probes::near(sub, c, Region::Point(p.at)),
-            })
-            .collect();
-        let fronts = self
-            .probes
-            .iter()
-            .map(|p| match p.def.kind {
-                GaugeKind::Front => probes::front(sub, p.def.max_height_m).unwrap_or(f64::NAN),
-                _ => f64::NAN,
-            })
-            .collect();
-        LocalPart { samples, fronts }
+        let mut part = LocalPart::default();
+        for p in &self.probes {
+            let (mut front, mut top) = (f64::NAN, f64::NAN);
+            let mut samples = Vec::new();
+            let mut cells = Vec::new();
+            match p.def.kind {
+                GaugeKind::Front => front = probes::front(sub, p.def.max_height_m).unwrap_or(f64::NAN),
+                GaugeKind::WaterLevel | GaugeKind::FlowDepth => samples = probes::near(sub, c, Region::Vertical(p.at)),
+                GaugeKind::Velocity => samples = probes::near(sub, c, Region::Point(p.at)),
+                GaugeKind::Pressure => {
+                    let region = match (p.normal, p.def.sensor_diameter_m) {
+                        (Some(_), Some(d)) => Region::Ball(p.at, c.kernel.support() + 0.5 * d),
+                        _ => Region::Point(p.at),
+                    };
+                    samples = probes::near(sub, c, region);
+                }
+                GaugeKind::Force => samples = probes::near(sub, c, Region::Box(p.lo, p.hi)),
+                GaugeKind::Runup => {
+                    if let Some((z, x)) = probes::highest_in(sub, p.lo, p.hi) {
+                        (top, front) = (z, x);
+                    }
+                }
+                GaugeKind::Inundation => {
+                    cells = p.plan.as_ref().map_or(Vec::new(), |g| probes::plan_cells(sub, g));
+                }
+            }
+            part.samples.push(samples);
+            part.fronts.push(front);
+            part.tops.push(top);
+            part.cells.push(cells);
+        }
+        part
     }
 
     /// Evaluates every gauge from the parts of all subdomains (in any order) and records
-    /// the row for `time`. Samples are put in id order first, so the values do not depend on
-    /// the decomposition.
+    /// the row for `time`. Samples are put in id order first and the extrema are max/min
+    /// reductions, so the values do not depend on the decomposition.
     pub fn record(&mut self, time: f64, parts: Vec<LocalPart<D>>, c: &eisph_physics::stages::Constants, dx: f64) {
-        let mut samples: Vec<Vec<probes::Sample<D>>> = vec![Vec::new(); self.probes.len()];
-        let mut fronts = vec![f64::NAN; self.probes.len()];
+        let n = self.probes.len();
+        let mut samples: Vec<Vec<probes::Sample<D>>> = vec![Vec::new(); n];
+        let mut fronts = vec![f64::NAN; n];
+        let mut tops = vec![f64::NAN; n];
+        let mut cells: Vec<Vec<(f64, f64)>> =
+            self.probes.iter().map(|p| vec![(f64::NAN, f64::NAN); p.plan.map_or(0, |g| g.n_cells())]).collect();
         for part in parts {
             for (k, s) in part.samples.into_iter().enumerate() {
                 samples[k].extend(s);
             }
             for (k, f) in part.fronts.into_iter().enumerate() {
-                if !f.is_nan() {
-                    fronts[k] = if fronts[k].is_nan() { f } else { fronts[k].max(f) };
+                fronts[k] = probes::max_defined(fronts[k], f);
+            }
+            for (k, t) in part.tops.into_iter().enumerate() {
+                tops[k] = probes::max_defined(tops[k], t);
+            }
+            for (k, cs) in part.cells.into_iter().enumerate() {
+                for (mine, (top, ground)) in cells[k].iter_mut().zip(cs) {
+                    *mine = (probes::max_defined(mine.0, top), probes::min_defined(mine.1, ground));
                 }
             }
         }
-        let values = self
-            .probes
-            .iter()
-            .zip(samples)
-            .zip(fronts)
-            .map(|((p, s), front)| {
-                let s = probes::canonical(s);
-                match p.def.kind {
-                    GaugeKind::Front => front,
-                    GaugeKind::WaterLevel => {
-                        probes::water_level(&s, c, p.at, self.z_range, dx / 4.0).unwrap_or(f64::NAN)
-                    }
-                    GaugeKind::Pressure => probes::pressure_at(&s, c, p.at),
+        let (z0, z1) = self.z_range;
+        let mut values = Vec::new();
+        for (k, p) in self.probes.iter_mut().enumerate() {
+            let s = probes::canonical(std::mem::take(&mut samples[k]));
+            match p.def.kind {
+                GaugeKind::Front => values.push(fronts[k]),
+                GaugeKind::WaterLevel => {
+                    let level = probes::water_level(&s, c, p.at, self.z_range, dx / 4.0);
+                    values.push(level.unwrap_or(p.def.bed_m.unwrap_or(z0)));
                 }
-            })
-            .collect();
+                GaugeKind::FlowDepth => {
+                    let bed = p.def.bed_m.unwrap_or(z0);
+                    let top = p.def.max_height_m.unwrap_or(z1).min(z1);
+                    values.push(probes::flow_depth(&s, c, p.at, (bed, top), dx / 4.0));
+                }
+                GaugeKind::Pressure => values.push(match p.normal {
+                    Some(n) => probes::sensor_pressure(&s, c, p.at, n, p.def.sensor_diameter_m.unwrap_or(0.0)),
+                    None => probes::pressure_at(&s, c, p.at),
+                }),
+                GaugeKind::Velocity => values.extend(probes::velocity_at(&s, c, p.at).0),
+                GaugeKind::Force => values.extend(probes::structure_force(&s, c).0),
+                GaugeKind::Runup => {
+                    p.peak = probes::max_defined(p.peak, tops[k]);
+                    values.push(p.peak);
+                    if p.def.shoreline {
+                        values.push(fronts[k]);
+                    }
+                }
+                GaugeKind::Inundation => {
+                    let cell_area = p.plan.map_or(0.0, |g| g.cell.powi(D as i32 - 1));
+                    let mut wet = 0usize;
+                    for (m, (top, ground)) in p.max_depth.iter_mut().zip(&cells[k]) {
+                        let depth = inundation_depth(*top, *ground, dx, z0);
+                        *m = m.max(depth);
+                        wet += usize::from(depth > p.def.min_depth());
+                    }
+                    values.push(wet as f64 * cell_area);
+                }
+            }
+        }
         self.rows.push((time, values));
     }
 
@@ -193,17 +316,24 @@ impl<const D: usize> Gauges<D> {
         self.record(solver.time(), vec![part], solver.constants(), solver.params().dx);
     }
 
-    /// The recorded series of gauge `k`.
+    /// The recorded series of CSV column `k`.
     pub fn series(&self, k: usize) -> Vec<(f64, f64)> {
         self.rows.iter().map(|(t, v)| (*t, v[k])).collect()
     }
 
-    /// Latest value of every gauge, by name.
+    /// Latest value of every column, by gauge name (single-column gauges) or column name.
     pub fn latest(&self) -> Vec<(String, f64)> {
-        match self.rows.last() {
-            Some((_, v)) => self.probes.iter().zip(v).map(|(p, x)| (p.def.name.clone(), *x)).collect(),
-            None => Vec::new(),
+        let Some((_, v)) = self.rows.last() else { return Vec::new() };
+        let mut names = Vec::new();
+        for p in &self.probes {
+            let cols = self.gauge_columns(p);
+            if cols.len() == 1 {
+                names.push(p.def.name.clone());
+            } else {
+                names.extend(cols);
+            }
         }
+        names.into_iter().zip(v.iter().copied()).collect()
     }
 
     /// Rewrites `gauges.csv` in `out` with every row so far.
@@ -224,34 +354,86 @@ impl<const D: usize> Gauges<D> {
         Ok(())
     }
 
-    /// One PNG per gauge in `out/plots`, with its reference series where the scene names
-    /// one (in the reference's nondimensional units when it has a scaling).
+    /// One PNG per gauge in `out/plots`, every column of the gauge a line, with its
+    /// reference series against the first column where the scene names one (in the
+    /// reference's nondimensional units when it has a scaling).
     pub fn write_plots(&self, out: &Path) -> Result<Vec<PathBuf>, GaugeError> {
         let dir = out.join("plots");
         std::fs::create_dir_all(&dir).map_err(|source| crate::output::OutputError::Io { path: dir.clone(), source })?;
         let mut written = Vec::new();
-        for (k, p) in self.probes.iter().enumerate() {
+        let mut first = 0;
+        for p in &self.probes {
+            let cols = self.gauge_columns(p);
             let (unit, what) = match p.def.kind {
                 GaugeKind::Pressure => ("Pa", "pressure"),
                 GaugeKind::WaterLevel => ("m", "water level"),
+                GaugeKind::FlowDepth => ("m", "flow depth"),
                 GaugeKind::Front => ("m", "front position"),
+                GaugeKind::Velocity => ("m/s", "velocity"),
+                GaugeKind::Force if D == 2 => ("N/m", "force"),
+                GaugeKind::Force => ("N", "force"),
+                GaugeKind::Runup => ("m", "run-up"),
+                GaugeKind::Inundation => ("m²", "inundated area"),
             };
-            let mut sim = self.series(k);
             let mut fig = Figure::new(format!("{} ({what})", p.def.name), "t [s]", format!("{what} [{unit}]"));
-            if let Some(r) = &p.def.reference {
-                let scale = Scale::new(r, p.def.kind, self.rho0, self.gravity);
-                for pt in sim.iter_mut() {
-                    *pt = scale.apply(*pt);
-                }
+            let scale = p.def.reference.as_ref().map(|r| Scale::new(r, p.def.kind, self.rho0, self.gravity));
+            if let (Some(r), Some(scale)) = (&p.def.reference, &scale) {
                 fig.x_label = scale.time_label();
                 fig.y_label = scale.value_label(what, unit);
                 let data = self.read_reference(r)?;
                 fig = fig.with_series(Series::markers(r.label.clone(), data));
             }
-            fig = fig.with_series(Series::line("eisph", sim));
+            for (j, col) in cols.iter().enumerate() {
+                let mut sim = self.series(first + j);
+                if let Some(scale) = &scale {
+                    for pt in sim.iter_mut() {
+                        *pt = scale.apply(*pt);
+                    }
+                }
+                let label = if cols.len() == 1 { "eisph".to_string() } else { format!("eisph {col}") };
+                fig = fig.with_series(Series::line(label, sim));
+            }
+            first += cols.len();
             let path = dir.join(format!("{}.png", p.def.name));
             write_png(&path, &fig)?;
             written.push(path);
+        }
+        Ok(written)
+    }
+
+    /// At the end of a run: for every inundation gauge, its largest flow depth per cell as
+    /// `inundation_<name>.asc` (ESRI ASCII grid as `eisph_geometry::terrain` reads it; in
+    /// 2-D two equal rows from y = 0) and `inundation_<name>.png` (a colour map) in `out`.
+    pub fn write_maps(&self, out: &Path) -> Result<Vec<PathBuf>, GaugeError> {
+        let mut written = Vec::new();
+        for p in &self.probes {
+            let Some(g) = p.plan else { continue };
+            // a 2-D scene is uniform across its width: its line is written as two equal rows
+            // (the format, and the terrain reader, want at least two)
+            let (nx, ny) = (g.dims[0], if D == 3 { g.dims[1] } else { 2 });
+            let yll = if D == 3 { g.lo[1] } else { 0.0 };
+            let mut text = format!(
+                "ncols {nx}\nnrows {ny}\nxllcorner {:?}\nyllcorner {yll:?}\ncellsize {:?}\nNODATA_value -9999\n",
+                g.lo[0], g.cell
+            );
+            for row in (0..ny).rev() {
+                let row = if D == 3 { row } else { 0 };
+                let line: Vec<String> = (0..nx).map(|i| format!("{:.6}", p.max_depth[row * nx + i])).collect();
+                text.push_str(&line.join(" "));
+                text.push('\n');
+            }
+            let asc = out.join(format!("inundation_{}.asc", p.def.name));
+            write_atomic(&asc, text.as_bytes())?;
+            let png = out.join(format!("inundation_{}.png", p.def.name));
+            let map = HeatMap {
+                title: format!("{}: largest flow depth [m]", p.def.name),
+                origin: (g.lo[0], yll),
+                cell: g.cell,
+                dims: (nx, ny),
+                values: (0..ny).flat_map(|j| p.max_depth[if D == 3 { j * nx } else { 0 }..][..nx].to_vec()).collect(),
+            };
+            write_heat_map(&png, &map)?;
+            written.extend([asc, png]);
         }
         Ok(written)
     }
@@ -266,6 +448,17 @@ impl<const D: usize> Gauges<D> {
             ReferenceFormat::SphericTest2 => reference::read_spheric_test2(&file, &r.series)?,
         })
     }
+}
+
+/// Flow depth of a plan cell: the top of its highest fluid particle (centre + dx/2) minus
+/// the ground, the top of its lowest wall particle (centre + dx/2; the domain's bottom
+/// when the cell holds none); 0 without fluid.
+fn inundation_depth(top: f64, ground: f64, dx: f64, bottom: f64) -> f64 {
+    if top.is_nan() {
+        return 0.0;
+    }
+    let ground = if ground.is_nan() { bottom } else { ground + 0.5 * dx };
+    (top + 0.5 * dx - ground).max(0.0)
 }
 
 /// The map from a gauge's SI series to its reference's axes.
@@ -283,7 +476,7 @@ impl Scale {
         let time = r.scaling.time_length_m.map(|l| (gravity / l).sqrt());
         let value = r.scaling.value_length_m.map(|l| match kind {
             GaugeKind::Pressure => rho0 * gravity * l,
-            GaugeKind::WaterLevel | GaugeKind::Front => l,
+            _ => l,
         });
         Self {
             time,
@@ -313,5 +506,40 @@ impl Scale {
             (Some(l), _) => format!("{what} / L, L = {l} m"),
             (None, _) => format!("{what} [{unit}]"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn local_parts_round_trip_through_bytes() {
+        let s = |id: u64, kind| Sample {
+            id,
+            kind,
+            pos: Vector([0.1 * id as f64, -2.0, 3.5]),
+            vel: Vector([1.0, f64::MIN_POSITIVE, -0.25]),
+            rho: 998.5,
+            p: 1.0e3 / id as f64,
+        };
+        let part = LocalPart::<3> {
+            samples: vec![vec![s(3, Kind::Fluid), s(1, Kind::Dummy)], vec![], vec![s(2, Kind::Wall)]],
+            fronts: vec![f64::NAN, 2.5, -1.0],
+            tops: vec![0.5, f64::NAN, 7.0],
+            cells: vec![vec![], vec![(0.25, f64::NAN), (f64::NAN, -0.5)], vec![]],
+        };
+        let back = LocalPart::<3>::decode(&part.encode()).expect("decodes");
+        assert_eq!(format!("{back:?}"), format!("{part:?}"), "NaN compares by its text");
+        let bytes = part.encode();
+        assert_eq!(LocalPart::<3>::decode(&bytes[..bytes.len() - 1]), None, "a short message is rejected");
+    }
+
+    #[test]
+    fn inundation_depth_is_fluid_top_over_ground_top() {
+        assert_eq!(inundation_depth(f64::NAN, 0.0, 0.02, -1.0), 0.0);
+        assert!((inundation_depth(0.39, -0.01, 0.02, -1.0) - 0.4).abs() < 1e-12);
+        assert!((inundation_depth(0.39, f64::NAN, 0.02, -0.06) - 0.46).abs() < 1e-12, "no ground: the bottom");
+        assert_eq!(inundation_depth(0.1, 0.5, 0.02, -1.0), 0.0, "fluid below the ground is no depth");
     }
 }

@@ -177,6 +177,111 @@ pub fn write_panels(path: &Path, panels: &[Figure]) -> Result<(), PlotError> {
     })
 }
 
+/// Values on a regular plan grid, drawn as a colour map by [`write_heat_map`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeatMap {
+    pub title: String,
+    /// South-west corner of the grid [m].
+    pub origin: (f64, f64),
+    /// Edge of a cell [m].
+    pub cell: f64,
+    /// Cells along x and y.
+    pub dims: (usize, usize),
+    /// `dims.0 × dims.1` values, x fastest, the southmost row first.
+    pub values: Vec<f64>,
+}
+
+/// Stops of the colour scale (viridis at 0, ¼, ½, ¾, 1).
+const HEAT: [RGBColor; 5] =
+    [RGBColor(68, 1, 84), RGBColor(59, 82, 139), RGBColor(33, 145, 140), RGBColor(94, 201, 98), RGBColor(253, 231, 37)];
+
+/// The colour of `t` in [0, 1] on the viridis stops; white for 0 (nothing there) and for
+/// values that are not finite.
+fn heat_colour(t: f64) -> RGBColor {
+    if !(t.is_finite() && t > 0.0) {
+        return WHITE;
+    }
+    let x = t.min(1.0) * (HEAT.len() - 1) as f64;
+    let k = (x.floor() as usize).min(HEAT.len() - 2);
+    let f = x - k as f64;
+    let mix = |a: u8, b: u8| (a as f64 + f * (b as f64 - a as f64)).round() as u8;
+    let (a, b) = (HEAT[k], HEAT[k + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Renders `map` as a PNG colour map with a colour bar (0 to the largest value) to `path`,
+/// atomically like [`write_png`].
+pub fn write_heat_map(path: &Path, map: &HeatMap) -> Result<(), PlotError> {
+    register_embedded_font()?;
+    let temporary = temporary_path(path)?;
+    if let Err(message) = render_heat_map(&temporary, map) {
+        let _ = fs::remove_file(&temporary);
+        return Err(PlotError::Render { path: path.to_owned(), message });
+    }
+    fs::rename(&temporary, path).map_err(|source| {
+        let _ = fs::remove_file(&temporary);
+        PlotError::Io { path: path.to_owned(), source }
+    })
+}
+
+fn render_heat_map(path: &Path, map: &HeatMap) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<_>| e.to_string();
+    let root = BitMapBackend::new(path, (WIDTH_PX, HEIGHT_PX)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (plot, bar) = root.split_horizontally(WIDTH_PX - 140);
+    let top = map.values.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let (nx, ny) = map.dims;
+    let (x0, y0) = map.origin;
+    let (x1, y1) = (x0 + nx as f64 * map.cell, y0 + ny as f64 * map.cell);
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(24)
+        .caption(&map.title, (FONT_FAMILY, TITLE_FONT_PX))
+        .x_label_area_size(60)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .axis_desc_style((FONT_FAMILY, AXIS_DESC_FONT_PX))
+        .label_style((FONT_FAMILY, LABEL_FONT_PX))
+        .draw()
+        .map_err(e)?;
+    let scale = if top > 0.0 { 1.0 / top } else { 0.0 };
+    chart
+        .draw_series((0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| {
+            let (xa, ya) = (x0 + i as f64 * map.cell, y0 + j as f64 * map.cell);
+            let colour = heat_colour(map.values.get(j * nx + i).copied().unwrap_or(f64::NAN) * scale);
+            Rectangle::new([(xa, ya), (xa + map.cell, ya + map.cell)], colour.filled())
+        }))
+        .map_err(e)?;
+    let mut legend = ChartBuilder::on(&bar)
+        .margin_top(72)
+        .margin_bottom(84)
+        .margin_right(16)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..1.0, 0.0..top.max(f64::MIN_POSITIVE))
+        .map_err(e)?;
+    legend
+        .configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .label_style((FONT_FAMILY, LABEL_FONT_PX))
+        .y_label_formatter(&|v: &f64| tick_label(*v))
+        .draw()
+        .map_err(e)?;
+    const STEPS: usize = 64;
+    legend
+        .draw_series((0..STEPS).map(|k| {
+            let (a, b) = (k as f64 / STEPS as f64, (k + 1) as f64 / STEPS as f64);
+            Rectangle::new([(0.0, a * top), (1.0, b * top)], heat_colour(0.5 * (a + b)).filled())
+        }))
+        .map_err(e)?;
+    root.present().map_err(|e| e.to_string())
+}
+
 /// Registers the embedded font once per process; plotters keeps the registry globally.
 fn register_embedded_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
@@ -495,6 +600,24 @@ mod tests {
                 (x, x.sin())
             })
             .collect()
+    }
+
+    #[test]
+    fn writes_heat_maps() {
+        let dir = std::env::temp_dir().join(format!("eisph-heat-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("map.png");
+        let values = (0..12).map(|k| if k % 5 == 0 { 0.0 } else { 0.1 * k as f64 }).collect();
+        let map = HeatMap { title: "depth".into(), origin: (1.0, 2.0), cell: 0.5, dims: (4, 3), values };
+        write_heat_map(&path, &map).unwrap();
+        let bytes = fs::read(&path).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        let dry = HeatMap { values: vec![0.0; 4], dims: (4, 1), ..map };
+        write_heat_map(&path, &dry).unwrap();
+        let _ = fs::remove_dir_all(&dir);
+        assert_eq!(heat_colour(0.0), WHITE);
+        assert_eq!(heat_colour(1.0), HEAT[4]);
+        assert_eq!(heat_colour(0.5), HEAT[2]);
     }
 
     #[test]

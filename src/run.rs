@@ -483,6 +483,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let gauges = gauges.gauges;
     if !gauges.is_empty() {
         gauges.write_plots(&opts.out)?;
+        gauges.write_maps(&opts.out)?;
     }
     let solver = &run.solver;
     let steps = solver.steps().max(1) as f64;

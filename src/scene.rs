@@ -441,28 +441,87 @@ pub struct Wall {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GaugeKind {
-    /// Height of the free surface over a horizontal position.
+    /// Elevation of the free surface over a horizontal position (the bed when dry).
     WaterLevel,
-    /// Pressure interpolated at a point.
+    /// Surface elevation minus the bed over a horizontal position, 0 when dry.
+    FlowDepth,
+    /// Fluid velocity interpolated at a point.
+    Velocity,
+    /// Pressure interpolated at a point, or averaged over a sensor's face.
     Pressure,
+    /// Force of the fluid on the wall and dummy particles inside a box.
+    Force,
+    /// Highest fluid elevation reached so far over a plan range, and the shoreline.
+    Runup,
+    /// Flow depth on a plan grid: inundated area over time, maximum depth map at the end.
+    Inundation,
     /// Largest x of any fluid particle.
     Front,
 }
 
+impl GaugeKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            GaugeKind::WaterLevel => "water_level",
+            GaugeKind::FlowDepth => "flow_depth",
+            GaugeKind::Velocity => "velocity",
+            GaugeKind::Pressure => "pressure",
+            GaugeKind::Force => "force",
+            GaugeKind::Runup => "runup",
+            GaugeKind::Inundation => "inundation",
+            GaugeKind::Front => "front",
+        }
+    }
+}
+
+/// A `[[gauge]]`. Which keys a kind takes is checked in [`Scene::validate`]; a key that
+/// the kind does not use is an error.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gauge {
     #[serde(rename = "type")]
     pub kind: GaugeKind,
     pub name: String,
-    /// Water level: horizontal position (1 value in 2-D, 2 in 3-D); pressure: a point.
+    /// Water level, flow depth: horizontal position (1 value in 2-D, 2 in 3-D); pressure,
+    /// velocity: a point.
     #[serde(default)]
     pub position_m: Vec<f64>,
-    /// Front: count only fluid below this height.
+    /// Front: count only fluid below this height; flow depth: the ceiling of the search.
     #[serde(default)]
     pub max_height_m: Option<f64>,
+    /// Water level (optional), flow depth (required): z of the ground at the position.
+    #[serde(default)]
+    pub bed_m: Option<f64>,
+    /// Pressure: diameter of the transducer's face (needs `normal`).
+    #[serde(default)]
+    pub sensor_diameter_m: Option<f64>,
+    /// Pressure: unit normal of the sensor's face, from the wall into the fluid.
+    #[serde(default)]
+    pub normal: Option<Vec<f64>>,
+    /// Force: the box holding the structure's wall and dummy particles (`dimension`
+    /// values); run-up, inundation: the plan box (1 value in 2-D, 2 in 3-D).
+    #[serde(default)]
+    pub min_m: Option<Vec<f64>>,
+    #[serde(default)]
+    pub max_m: Option<Vec<f64>>,
+    /// Run-up: also write the shoreline, the largest x of the fluid in the range.
+    #[serde(default)]
+    pub shoreline: bool,
+    /// Inundation: edge of the plan grid's cells.
+    #[serde(default)]
+    pub cell_m: Option<f64>,
+    /// Inundation: a cell counts as inundated when deeper than this (default 0.05 m).
+    #[serde(default)]
+    pub min_depth_m: Option<f64>,
     #[serde(default)]
     pub reference: Option<Reference>,
+}
+
+impl Gauge {
+    /// Inundation threshold depth.
+    pub fn min_depth(&self) -> f64 {
+        self.min_depth_m.unwrap_or(0.05)
+    }
 }
 
 /// Reference data a gauge is plotted (and, in tests, checked) against.
@@ -684,18 +743,7 @@ impl Scene {
             if !names.insert(g.name.as_str()) {
                 return Err(invalid(key("name"), format!("`{}` is used by two gauges", g.name)));
             }
-            let want = match g.kind {
-                GaugeKind::WaterLevel => d - 1,
-                GaugeKind::Pressure => d,
-                GaugeKind::Front => 0,
-            };
-            if g.position_m.len() != want {
-                return Err(invalid(
-                    key("position_m"),
-                    format!("a {:?} gauge in {d}-D needs {want} coordinates, found {}", g.kind, g.position_m.len()),
-                ));
-            }
-            finite_all(&key("position_m"), &g.position_m)?;
+            check_gauge(g, d, &key)?;
             if let Some(r) = &g.reference {
                 let file = self.resolve(&r.file);
                 if !file.is_file() {
@@ -711,6 +759,109 @@ impl Scene {
         }
         Ok(())
     }
+}
+
+/// The keys of one gauge against its kind: the ones it needs are there with the right
+/// number of finite values, the ones it does not use are absent.
+fn check_gauge(g: &Gauge, d: usize, key: &dyn Fn(&str) -> String) -> Result<(), Invalid> {
+    use GaugeKind as K;
+    let kind = g.kind.name();
+    let name = &g.name;
+    let err = |k: &str, m: String| invalid(key(k), format!("gauge `{name}` ({kind}): {m}"));
+    let plan = matches!(g.kind, K::Runup | K::Inundation);
+    let want = match g.kind {
+        K::WaterLevel | K::FlowDepth => d - 1,
+        K::Pressure | K::Velocity => d,
+        K::Force | K::Runup | K::Inundation | K::Front => 0,
+    };
+    if g.position_m.len() != want {
+        return Err(err("position_m", format!("needs {want} coordinates in {d}-D, found {}", g.position_m.len())));
+    }
+    if !g.position_m.iter().all(|x| x.is_finite()) {
+        return Err(err("position_m", "must hold finite numbers".into()));
+    }
+    let uses = |k: &str| match k {
+        "max_height_m" => matches!(g.kind, K::Front | K::FlowDepth),
+        "bed_m" => matches!(g.kind, K::WaterLevel | K::FlowDepth),
+        "sensor_diameter_m" | "normal" => g.kind == K::Pressure,
+        "min_m" | "max_m" => matches!(g.kind, K::Force | K::Runup | K::Inundation),
+        "shoreline" => g.kind == K::Runup,
+        _ => g.kind == K::Inundation,
+    };
+    let given = [
+        ("max_height_m", g.max_height_m.is_some()),
+        ("bed_m", g.bed_m.is_some()),
+        ("sensor_diameter_m", g.sensor_diameter_m.is_some()),
+        ("normal", g.normal.is_some()),
+        ("min_m", g.min_m.is_some()),
+        ("max_m", g.max_m.is_some()),
+        ("shoreline", g.shoreline),
+        ("cell_m", g.cell_m.is_some()),
+        ("min_depth_m", g.min_depth_m.is_some()),
+    ];
+    if let Some((k, _)) = given.iter().find(|(k, set)| *set && !uses(k)) {
+        return Err(err(k, format!("a {kind} gauge does not take `{k}`")));
+    }
+    for (k, v) in [("max_height_m", g.max_height_m), ("bed_m", g.bed_m)] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            return Err(err(k, "must be a finite number".into()));
+        }
+    }
+    if g.kind == K::FlowDepth {
+        let Some(bed) = g.bed_m else {
+            return Err(err("bed_m", "needs `bed_m`, the z of the ground at the position".into()));
+        };
+        if let Some(top) = g.max_height_m.filter(|t| *t <= bed) {
+            return Err(err("max_height_m", format!("{top} is not above bed_m = {bed}")));
+        }
+    }
+    if let Some(dia) = g.sensor_diameter_m {
+        if !(dia.is_finite() && dia > 0.0) {
+            return Err(err("sensor_diameter_m", format!("must be a positive number, not {dia}")));
+        }
+        if g.normal.is_none() {
+            return Err(err("sensor_diameter_m", "needs `normal`, the face's unit normal into the fluid".into()));
+        }
+    }
+    if let Some(n) = &g.normal {
+        let len = n.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n.len() != d || !(len - 1.0).abs().le(&1e-6) {
+            return Err(err("normal", format!("must be a unit vector of {d} components, found {n:?}")));
+        }
+    }
+    if uses("min_m") {
+        let n = if plan { d - 1 } else { d };
+        let what = if plan { "plan " } else { "" };
+        let (Some(lo), Some(hi)) = (&g.min_m, &g.max_m) else {
+            let k = if g.min_m.is_none() { "min_m" } else { "max_m" };
+            return Err(err(k, format!("needs `min_m` and `max_m`, the {what}box ({n} values each)")));
+        };
+        for (k, v) in [("min_m", lo), ("max_m", hi)] {
+            if v.len() != n || !v.iter().all(|x| x.is_finite()) {
+                return Err(err(k, format!("needs {n} finite values (the {what}box in {d}-D), found {v:?}")));
+            }
+        }
+        if let Some(a) = (0..n).find(|&a| lo[a] >= hi[a]) {
+            return Err(err("max_m", format!("max_m[{a}] = {} is not above min_m[{a}] = {}", hi[a], lo[a])));
+        }
+    }
+    if g.kind == K::Inundation {
+        let Some(cell) = g.cell_m else {
+            return Err(err("cell_m", "needs `cell_m`, the edge of the plan grid's cells".into()));
+        };
+        if !(cell.is_finite() && cell > 0.0) {
+            return Err(err("cell_m", format!("must be a positive number, not {cell}")));
+        }
+        let (lo, hi) = (g.min_m.as_deref().unwrap_or(&[]), g.max_m.as_deref().unwrap_or(&[]));
+        let cells: f64 = lo.iter().zip(hi).map(|(a, b)| ((b - a) / cell).ceil()).product();
+        if cells > 4.0e6 {
+            return Err(err("cell_m", format!("makes {cells} cells; at most 4 million")));
+        }
+        if let Some(m) = g.min_depth_m.filter(|m| !(m.is_finite() && *m >= 0.0)) {
+            return Err(err("min_depth_m", format!("must be ≥ 0, not {m}")));
+        }
+    }
+    Ok(())
 }
 
 impl Scene {
@@ -921,6 +1072,49 @@ max_m = [0.4, 0.3]
         let e = parse(&text).unwrap_err();
         assert!(e.message.contains("bucket"), "{e}");
         assert_eq!(e.line, 22, "{e}");
+    }
+
+    #[test]
+    fn gauge_keys_are_checked_against_their_kind() {
+        let with = |gauge: &str| parse(&format!("{MINIMAL}\n[[gauge]]\n{gauge}\n")).map(|_| ()).unwrap_err();
+        for (gauge, key, says) in [
+            ("type = \"flow_depth\"\nname = \"d1\"\nposition_m = [0.2]", "gauge[0].bed_m", "needs `bed_m`"),
+            (
+                "type = \"velocity\"\nname = \"v\"\nposition_m = [0.2, 0.1]\nbed_m = 0.0",
+                "gauge[0].bed_m",
+                "does not take",
+            ),
+            (
+                "type = \"pressure\"\nname = \"P1\"\nposition_m = [0.2, 0.1]\nsensor_diameter_m = 0.01",
+                "gauge[0].sensor_diameter_m",
+                "needs `normal`",
+            ),
+            (
+                "type = \"pressure\"\nname = \"P1\"\nposition_m = [0.2, 0.1]\nnormal = [1.0, 1.0]",
+                "gauge[0].normal",
+                "unit vector",
+            ),
+            ("type = \"force\"\nname = \"F\"\nmin_m = [0.0, 0.0]", "gauge[0].max_m", "needs `min_m` and `max_m`"),
+            ("type = \"force\"\nname = \"F\"\nmin_m = [0.0]\nmax_m = [1.0]", "gauge[0].min_m", "2 finite values"),
+            ("type = \"runup\"\nname = \"R\"\nmin_m = [0.5]\nmax_m = [0.1]", "gauge[0].max_m", "not above"),
+            ("type = \"inundation\"\nname = \"I\"\nmin_m = [0.0]\nmax_m = [0.4]", "gauge[0].cell_m", "needs `cell_m`"),
+            (
+                "type = \"inundation\"\nname = \"I\"\nmin_m = [0.0]\nmax_m = [0.4]\ncell_m = 0.1\nmin_depth_m = -1.0",
+                "gauge[0].min_depth_m",
+                "≥ 0",
+            ),
+            ("type = \"front\"\nname = \"f\"\nshoreline = true", "gauge[0].shoreline", "does not take"),
+        ] {
+            let e = with(gauge);
+            assert_eq!(e.key, key, "{gauge}: {e}");
+            let name = gauge.split('"').nth(3).unwrap();
+            assert!(e.message.contains(says) && e.message.contains(&format!("`{name}`")), "{e}");
+            assert!(e.line > 25, "located in the gauge: {e}");
+        }
+        let ok = format!(
+            "{MINIMAL}\n[[gauge]]\ntype = \"pressure\"\nname = \"P\"\nposition_m = [0.0, 0.1]\nsensor_diameter_m = 0.01\nnormal = [1.0, 0.0]\n"
+        );
+        assert!(parse(&ok).is_ok());
     }
 
     #[test]
