@@ -392,7 +392,7 @@ pub fn structure_force<const D: usize>(samples: &[Sample<D>], c: &Constants) -> 
     if fluid.is_empty() {
         return Vector::ZERO;
     }
-    // bin the fluid into cells of edge r_c (CSR, ids ascending inside a cell)
+    // bin the fluid into cells of edge r_c, sorted by (cell, id)
     let mut lo = fluid[0].pos;
     let mut hi = fluid[0].pos;
     for s in &fluid {
@@ -422,21 +422,9 @@ pub fn structure_force<const D: usize>(samples: &[Sample<D>], c: &Constants) -> 
         }
         Some(at)
     };
-    let n_cells: usize = dims.iter().product();
-    let mut start = vec![0usize; n_cells + 1];
-    let cell: Vec<usize> = fluid.iter().map(|s| linear(coords(s.pos)).unwrap_or(0)).collect();
-    for &k in &cell {
-        start[k + 1] += 1;
-    }
-    for k in 0..n_cells {
-        start[k + 1] += start[k];
-    }
-    let mut fill = start.clone();
-    let mut order = vec![0usize; fluid.len()];
-    for (i, &k) in cell.iter().enumerate() {
-        order[fill[k]] = i;
-        fill[k] += 1;
-    }
+    let mut order: Vec<(usize, usize)> =
+        fluid.iter().enumerate().map(|(i, s)| (linear(coords(s.pos)).unwrap_or(0), i)).collect();
+    order.sort_unstable();
     let m2 = c.mass * c.mass;
     let mut total = Vector::ZERO;
     for b in samples.iter().filter(|s| s.kind != Kind::Fluid) {
@@ -450,7 +438,8 @@ pub fn structure_force<const D: usize>(samples: &[Sample<D>], c: &Constants) -> 
                 at[k] += offset[k];
             }
             if let Some(l) = linear(at) {
-                for &i in &order[start[l]..start[l + 1]] {
+                let cell = order.partition_point(|o| o.0 < l)..order.partition_point(|o| o.0 <= l);
+                for &(_, i) in &order[cell] {
                     let s = fluid[i];
                     let r = s.pos - b.pos;
                     let d = r.norm();

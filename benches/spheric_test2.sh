@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# SPHERIC Test 2 (cases/spheric_test2, Kleefsman et al. 2005) at the shipped resolution,
+# dx = 0.02 m (85 400 fluid particles), to t = 2 s, and its gauges against the
+# measurements: P1 onset, peak and RMS, and H1–H4 RMS (benches/spheric_test2_compare.py).
+# Not a test (tests/spheric.rs checks dx = 0.04 m); ~1 h on 2 shared cores.
+#
+#   benches/spheric_test2.sh [DX]        (default 0.02; OUT: target/bench-spheric-test2)
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+DX=${1:-0.02}
+OUT=${EISPH_SPHERIC_OUT:-target/bench-spheric-test2}/dx_$DX
+mkdir -p "$OUT"
+SCENE=$OUT/spheric_test2.toml
+# the case with its dx replaced; its reference paths resolve against cases/
+sed -e "s/^dx_m = .*/dx_m = $DX/" \
+    -e "s|file = \"reference/|file = \"$PWD/cases/reference/|" cases/spheric_test2.toml > "$SCENE"
+echo "load at start: $(cut -d' ' -f1-3 /proc/loadavg)"
+cargo run --release -q -- check "$SCENE" | grep -E 'particles|time step'
+cargo run --release -q -- run "$SCENE" --out "$OUT" --quiet
+echo "load at end: $(cut -d' ' -f1-3 /proc/loadavg)"
+python3 benches/spheric_test2_compare.py "$OUT/gauges.csv" cases/reference/spheric_test2_exp_data.dat \
+    --summary "$OUT/summary.json"
