@@ -51,14 +51,14 @@ fn rms_against(sim: &[(f64, f64)], measured: &[(f64, f64)]) -> f64 {
 }
 
 // Ignored: the containment target misses at this resolution. Measured 2026-12-15 (2 shared
-// cores, load ~7, 202 s wall, 2 858 steps): P1 onset +0.026 s (limit 0.03 s), H2 RMS
-// 0.021 m and H4 RMS 0.010 m (limit 0.03 m) meet theirs, but fluid passes the tank's
-// downstream wall (x = 3.24 m at this dx) from t = 0.648 s: 419 wall crossings over the run,
-// 8 centres behind a wall in the worst snapshot, 5 fluid particles outside the tank at
-// t = 2 s (21 left the domain). At dx = 0.05 m (62 s wall) the onset misses instead:
-// +0.039 s, and 5 particles leave the domain.
+// cores, 149 s wall, 2 829 steps): P1 onset +0.026 s (limit 0.03 s), H2 RMS 0.021 m and H4
+// RMS 0.010 m (limit 0.03 m) meet theirs, but fluid passes the tank's downstream wall
+// (x = 3.24 m at this dx) from t = 0.642 s: 363 wall crossings over the run, 6 centres
+// behind a wall in the worst snapshot, 12 fluid particles outside the tank at t = 2 s (20
+// left the domain). At dx = 0.05 m (62 s wall) the onset misses instead, +0.039 s, and 5
+// particles leave the domain.
 #[test]
-#[ignore = "fluid leaves the tank at dx = 0.04 m: 5 particles outside at t = 2 s (see above)"]
+#[ignore = "fluid leaves the tank at dx = 0.04 m: 12 particles outside at t = 2 s (see above)"]
 fn spheric_test2_at_dx_0_04_meets_the_measurements() {
     let scene = case_with(
         "spheric_test2",
