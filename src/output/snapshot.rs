@@ -281,7 +281,10 @@ mod tests {
             let kind = file.dataset("kind").unwrap();
             assert_eq!(kind.dtype().unwrap(), DType::U8);
             assert_eq!(kind.read_u8().unwrap(), [0, 1, 2, 0, 1]);
-            assert_eq!(kind.attrs().unwrap()["values"], AttrValue::AsciiString("0=fluid 1=wall 2=dummy 3=inlet".into()));
+            assert_eq!(
+                kind.attrs().unwrap()["values"],
+                AttrValue::AsciiString("0=fluid 1=wall 2=dummy 3=inlet".into())
+            );
             let mut names = file.root().datasets().unwrap();
             names.sort();
             assert_eq!(names, ["id", "kind", "p", "pos", "vel"], "one dataset per field");
