@@ -156,3 +156,32 @@ fn bad_inflow_input_is_located_and_exits_2() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The tsunami of cases/building_flood_3d for 150 steps on 1 rank and on 1 × 2 in-process
+/// ranks cut in y (the inlet's span, its buffer and the new water cross the cut): every
+/// particle and every gauge value bitwise the same; the inundation map is written as an
+/// ESRI grid that the terrain reader takes back.
+#[test]
+fn a_site_tsunami_is_bitwise_identical_across_ranks() {
+    let scene = Scene::load(&common::root().join("cases/building_flood_3d.toml")).unwrap();
+    let mut states = Vec::new();
+    let mut gauges = Vec::new();
+    for (ranks, split) in [(1, None), (2, Some(eisph_ranks::Split { columns: 1, pieces: 2 }))] {
+        let out = scratch(&format!("site{ranks}"));
+        let opts = RunOptions { out: out.clone(), ranks: Some(ranks), split, threads: Some(1), ..Default::default() };
+        run(&scene, &RunOptions { max_steps: Some(150), ..opts }).unwrap();
+        let s = summary(&out);
+        assert!(s["inflow"]["particles"]["made"].as_u64().unwrap() > 0, "the record let water in");
+        states.push(common::final_state(&out));
+        gauges.push(std::fs::read_to_string(out.join("gauges.csv")).unwrap());
+        let map = eisph_geometry::terrain::Terrain::load(&out.join("inundation_land.asc")).expect("an ESRI grid");
+        assert!(map.height(120.0, 12.0).is_some_and(|d| d.is_finite() && d >= 0.0));
+        std::fs::remove_dir_all(&out).ok();
+    }
+    assert_eq!(states[0].id, states[1].id, "the same particles");
+    for ((name, a), (_, b)) in states[0].bits.iter().zip(&states[1].bits) {
+        let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+        assert_eq!(differing, 0, "{differing} values of `{name}` differ between 1 and 1 × 2 ranks");
+    }
+    assert_eq!(gauges[0], gauges[1], "gauges.csv bitwise the same");
+}
