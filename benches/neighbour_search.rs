@@ -203,7 +203,7 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
     sub.rebuild(support2);
     let sorted = sub.particles.clone();
     let pairs: usize = sub.blocks().iter().map(BlockNeighbours::n_pairs).sum();
-    let [fluid, wall, dummy] = sorted.count_by_kind();
+    let [fluid, wall, dummy, _] = sorted.count_by_kind();
     let threads = rayon::current_num_threads();
     eprintln!(
         "neighbour_search {}: {n} particles ({fluid} fluid, {wall} wall, {dummy} dummy), {:.1} neighbours per \

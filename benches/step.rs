@@ -160,7 +160,7 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
         solver.step().expect("the warm-up steps are stable");
     }
     let n = solver.particles().len();
-    let [fluid, wall, dummy] = solver.particles().count_by_kind();
+    let [fluid, wall, dummy, _] = solver.particles().count_by_kind();
     let threads = rayon::current_num_threads();
     let dt = solver.next_dt();
     eprintln!(

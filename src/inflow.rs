@@ -208,7 +208,7 @@ fn forcing(scene: &Scene, i: usize, spec: &InflowSpec, g: f64) -> Result<Forcing
                 return Err(err("source.file", format!("{}: needs at least two rows", path.display())));
             }
             for (k, w) in level.windows(2).enumerate() {
-                if !(w[1].0 > w[0].0) {
+                if w[1].0.partial_cmp(&w[0].0) != Some(std::cmp::Ordering::Greater) {
                     // header on line 1, rows from line 2 (blank lines aside)
                     return Err(err(
                         "source.file",

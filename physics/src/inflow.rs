@@ -235,7 +235,13 @@ impl<const D: usize> Inlet<D> {
     }
 
     /// The prescribed state of a slot at level η and speed u.
-    fn particle(&self, m: u64, j: usize, k: usize, s: f64, (eta, u): (f64, f64), rho0: f64, g: f64) -> Particle<D> {
+    fn particle(
+        &self,
+        (m, j, k): (u64, usize, usize),
+        s: f64,
+        (eta, u): (f64, f64),
+        (rho0, g): (f64, f64),
+    ) -> Particle<D> {
         let id = self.id(m, k * self.transverse + j);
         let mut vel = Vector::ZERO;
         vel[self.axis] = self.sign * u;
@@ -260,7 +266,7 @@ impl<const D: usize> Inlet<D> {
                     break;
                 }
                 for j in 0..self.transverse {
-                    out.push(self.particle(m, j, k, 0.0, state, rho0, g));
+                    out.push(self.particle((m, j, k), 0.0, state, (rho0, g)));
                 }
             }
         }
@@ -302,7 +308,7 @@ impl<const D: usize> Inlet<D> {
                         tally.dropped += 1;
                         continue;
                     }
-                    let q = self.particle(m, j, k, s, state, rho0, g);
+                    let q = self.particle((m, j, k), s, state, (rho0, g));
                     (ps.pos[i], ps.vel[i], ps.rho[i], ps.p[i]) = (q.pos, q.vel, q.rho, q.p);
                     if m < entered {
                         // in front of the plane now: water of the domain from here on
@@ -347,7 +353,7 @@ impl<const D: usize> Inlet<D> {
                     continue;
                 }
                 for j in 0..self.transverse {
-                    let q = self.particle(m, j, k, s, state, rho0, g);
+                    let q = self.particle((m, j, k), s, state, (rho0, g));
                     if owns(q.pos) {
                         fresh.push(q);
                     }
