@@ -2,7 +2,10 @@
 # SPHERIC Test 2 (cases/spheric_test2, Kleefsman et al. 2005) at the shipped resolution,
 # dx = 0.02 m (85 400 fluid particles), to t = 2 s, and its gauges against the
 # measurements: P1 onset, peak and RMS, and H1–H4 RMS (benches/spheric_test2_compare.py).
-# Not a test (tests/spheric.rs checks dx = 0.04 m); ~1 h on 2 shared cores.
+# Not a test (tests/spheric.rs checks dx = 0.04 m). Measured 2026-12-15 at dx = 0.02 m on
+# 2 cores shared with other work (load 6–8): 7 886 steps, 2 303 s wall; P1 onset +0.022 s,
+# P1 peak 35 962 Pa at 0.440 s against 11 239 Pa at 0.415 s, P1 RMS 1 863 Pa; RMS H1 0.021,
+# H2 0.022, H3 0.096, H4 0.009 m; no fluid through a wall, 474 particles out over the walls.
 #
 #   benches/spheric_test2.sh [DX]        (default 0.02; OUT: target/bench-spheric-test2)
 set -euo pipefail
