@@ -64,17 +64,34 @@ pub fn warnings(scene: &Scene) -> Vec<String> {
             }
         }
     }
+    // above the bound the longest wave may grow by e every 2/α steps: a run shorter than
+    // that sees no e-fold of it
     let eps = long_wave_epsilon(scene);
-    if params.alpha > 0.5 * eps {
+    let steps = estimated_steps(scene, &params, setup::fluid_height(scene));
+    if params.alpha > 0.5 * eps && steps > 2.0 / params.alpha {
         w.push(format!(
             "α = {:.1e} is above {:.1e}, the bound under which the longest pressure wave of this domain is damped \
-             (one sweep per step, see the stress tests); it may grow by e every {:.0} steps.",
+             (one sweep per step, see the stress tests); it may grow by e every {:.0} steps, of the run's ~{steps:.0}.",
             params.alpha,
             0.5 * eps,
             2.0 / params.alpha
         ));
     }
     w
+}
+
+/// Steps to the end time: the fixed Δt, or the adaptive one at the speed of a fluid
+/// falling from `height` (what `eisph check` prints).
+fn estimated_steps(scene: &Scene, params: &eisph_physics::Params, height: f64) -> f64 {
+    let end = scene.simulation.end_time_s;
+    let dt = match &scene.time_step {
+        TimeStep::Fixed { dt_s } => *dt_s,
+        TimeStep::Adaptive { cfl, max_s, .. } => {
+            let speed = (2.0 * params.gravity * height.max(0.0)).sqrt();
+            if speed > 0.0 { (cfl * params.h() / speed).min(*max_s) } else { *max_s }
+        }
+    };
+    (end / dt).ceil()
 }
 
 /// ε = k²/A0 of the domain's longest pressure wave: a quarter wave over the fluid depth or a
@@ -196,7 +213,7 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
             let _ = writeln!(
                 r,
                 "time step    adaptive (CFL {cfl}, Δt ≤ {max_s:.2e} s): Δt ≈ {dt:.3e} s at the free-fall speed {speed:.2} m/s, about {} steps to t = {end} s",
-                (end / dt).ceil()
+                estimated_steps(scene, &params, height)
             );
         }
     }
