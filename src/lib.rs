@@ -9,6 +9,7 @@ pub mod containment;
 pub mod driver;
 pub mod gauges;
 pub mod inflow;
+pub mod inflow_spec;
 pub mod output;
 pub mod plot;
 pub mod reference;

@@ -55,11 +55,11 @@ pub struct Scene {
     pub walls: Vec<Wall>,
     #[serde(default, rename = "gauge")]
     pub gauges: Vec<Gauge>,
-    /// Open boundaries: inlets and sinks ([`crate::inflow`]).
+    /// Open boundaries: inlets and sinks ([`crate::inflow_spec`]).
     #[serde(default, rename = "inflow")]
-    pub inflows: Vec<crate::inflow::InflowSpec>,
+    pub inflows: Vec<crate::inflow_spec::InflowSpec>,
     #[serde(default, rename = "outflow")]
-    pub outflows: Vec<crate::inflow::OutflowSpec>,
+    pub outflows: Vec<crate::inflow_spec::OutflowSpec>,
     /// Terrain, buildings and meshes, and the region water may occupy among them (3-D).
     #[serde(default)]
     pub site: Option<SiteSection>,
@@ -784,7 +784,9 @@ impl Scene {
                 ));
             }
         }
-        crate::inflow::validate(self).map_err(|(key, message)| Invalid { key, message })?;
+        let eisph = self.pressure.solver == PressureSolver::Eisph;
+        crate::inflow_spec::validate(&self.inflows, &self.outflows, d, eisph, &|p| self.resolve(p))
+            .map_err(|(key, message)| Invalid { key, message })?;
         let mut names = std::collections::HashSet::new();
         for (i, g) in self.gauges.iter().enumerate() {
             let key = |k: &str| format!("gauge[{i}].{k}");
