@@ -277,17 +277,21 @@ impl<const D: usize> Inlet<D> {
         self.forcing.at(t, self.bed, g)
     }
 
-    /// Advances the buffer over the step from `t` to `t + dt` on the owned particles of
-    /// `sub` (the halo is dropped; the caller redistributes): inlet particles of columns
-    /// that entered become fluid, those no longer in the buffer are dropped, the others
-    /// take the prescribed state; fluid behind the plane is removed; slots that join the
-    /// buffer are made where `owns` says this subdomain owns their position.
-    pub fn advance(
+    /// Advances the buffer over the step from `t` to `t + dt` on the first `remove.len()`
+    /// (owned) particles of `ps`: inlet particles of columns that entered become fluid,
+    /// those no longer in the buffer are marked in `remove` (dropped), the others take the
+    /// prescribed state; fluid behind the plane is marked too (u < 0) or put back onto it;
+    /// slots that join the buffer go to `fresh` where `owns` says this subdomain owns their
+    /// position. [`Inflow::advance`] removes and appends.
+    #[allow(clippy::too_many_arguments)]
+    fn advance(
         &mut self,
-        sub: &mut Subdomain<D>,
+        ps: &mut Particles<D>,
         (t, dt): (f64, f64),
         (rho0, g): (f64, f64),
         owns: &dyn Fn(Vector<D>) -> bool,
+        remove: &mut [bool],
+        fresh: &mut Particles<D>,
         tally: &mut InflowTally,
     ) {
         let (eta_mid, u_mid) = self.forcing.at(t + 0.5 * dt, self.bed, g);
@@ -296,9 +300,6 @@ impl<const D: usize> Inlet<D> {
         self.expected_volume += u_mid * (eta_mid - self.bed).max(0.0) * dt * width;
         let (entered, made) = self.columns(s);
         let state = self.forcing.at(t + dt, self.bed, g);
-        let n = sub.n_owned();
-        let mut remove = vec![false; n];
-        let ps = &mut sub.particles;
         for (i, gone) in remove.iter_mut().enumerate() {
             match ps.kind[i] {
                 Kind::Inlet => {
@@ -338,11 +339,7 @@ impl<const D: usize> Inlet<D> {
                 _ => {}
             }
         }
-        if remove.iter().any(|&r| r) {
-            sub.take_leavers(1, |i| remove[i].then_some(0));
-        }
         // slots in the buffer now that were not before
-        let mut fresh = Particles::default();
         for m in entered..made {
             let column_was = m >= self.entered && m < self.made;
             for k in 0..self.levels {
@@ -356,13 +353,10 @@ impl<const D: usize> Inlet<D> {
                     let q = self.particle((m, j, k), s, state, (rho0, g));
                     if owns(q.pos) {
                         fresh.push(q);
+                        tally.made += 1;
                     }
                 }
             }
-        }
-        tally.made += fresh.len();
-        if !fresh.is_empty() {
-            sub.append_owned(&fresh);
         }
         (self.travelled, self.entered, self.made, self.level) = (s, entered, made, state.0);
     }
@@ -386,6 +380,10 @@ impl<const D: usize> Sink<D> {
 pub struct Inflow<const D: usize> {
     pub inlets: Vec<Inlet<D>>,
     pub sinks: Vec<Sink<D>>,
+    /// Per step: the owned particles that leave, and the inlet particles made (kept, so
+    /// that a step allocates nothing once they have grown).
+    remove: Vec<bool>,
+    fresh: Particles<D>,
 }
 
 impl<const D: usize> Inflow<D> {
@@ -402,19 +400,29 @@ impl<const D: usize> Inflow<D> {
         owns: &dyn Fn(Vector<D>) -> bool,
     ) -> InflowTally {
         let mut tally = InflowTally::default();
+        let n = sub.n_owned();
+        let (remove, fresh) = (&mut self.remove, &mut self.fresh);
+        remove.clear();
+        remove.resize(n, false);
+        fresh.clear();
         for inlet in &mut self.inlets {
-            inlet.advance(sub, step, fluid, owns, &mut tally);
+            inlet.advance(&mut sub.particles, step, fluid, owns, remove, fresh, &mut tally);
         }
         if !self.sinks.is_empty() {
             let ps = &sub.particles;
-            let gone: Vec<bool> = (0..sub.n_owned())
-                .map(|i| ps.kind[i] == Kind::Fluid && self.sinks.iter().any(|s| s.contains(ps.pos[i])))
-                .collect();
-            let n = gone.iter().filter(|&&g| g).count();
-            if n > 0 {
-                sub.take_leavers(1, |i| gone[i].then_some(0));
-                tally.removed += n;
+            for (i, gone) in remove.iter_mut().enumerate() {
+                if !*gone && ps.kind[i] == Kind::Fluid && self.sinks.iter().any(|s| s.contains(ps.pos[i])) {
+                    *gone = true;
+                    tally.removed += 1;
+                }
             }
+        }
+        // the order of removals and arrivals does not matter: the neighbour search sorts
+        if tally.dropped + tally.removed > 0 {
+            sub.take_leavers(1, |i| remove[i].then_some(0));
+        }
+        if !fresh.is_empty() {
+            sub.append_owned(fresh);
         }
         tally
     }
@@ -427,6 +435,13 @@ mod tests {
 
     fn inlet(forcing: Forcing) -> Inlet<2> {
         Inlet::new(2, 0, 1.0, 0.0, (0.0, 0.0), 0.0, 1.0, 3, forcing, 0.1, 9.81)
+    }
+
+    /// One step of `inflow` from `step · 0.01` s, its tally added to `total`.
+    fn step(inflow: &mut Inflow<2>, s: &mut Subdomain<2>, step: usize, total: &mut InflowTally) {
+        let t = inflow.advance(s, (step as f64 * 0.01, 0.01), (1000.0, 9.81), &|_| true);
+        (total.made, total.entered, total.dropped, total.removed) =
+            (total.made + t.made, total.entered + t.entered, total.dropped + t.dropped, total.removed + t.removed);
     }
 
     fn sub() -> Subdomain<2> {
@@ -446,15 +461,18 @@ mod tests {
 
     #[test]
     fn still_water_makes_nothing() {
-        let mut i = inlet(Forcing::Bore { level0: 0.45, level: 0.45, speed: 0.0, start: 0.0, ramp: 0.0 });
+        let i = inlet(Forcing::Bore { level0: 0.45, level: 0.45, speed: 0.0, start: 0.0, ramp: 0.0 });
         let mut s = sub();
         let mut ps = Particles::default();
         i.initial(1000.0, 9.81, &mut ps);
         assert_eq!(ps.len(), 3 * 4, "3 columns of 4 levels below η = 0.45");
         s.append_owned(&ps);
-        for step in 0..50 {
-            i.advance(&mut s, (step as f64 * 0.01, 0.01), (1000.0, 9.81), &|_| true, &mut InflowTally::default());
+        let mut f = Inflow { inlets: vec![i], ..Default::default() };
+        let mut total = InflowTally::default();
+        for k in 0..50 {
+            step(&mut f, &mut s, k, &mut total);
         }
+        assert_eq!(total, InflowTally::default());
         let [fluid, _, _, inlet] = s.particles.count_by_kind_of(s.n_owned());
         assert_eq!((fluid, inlet), (0, 12));
     }
@@ -462,14 +480,15 @@ mod tests {
     #[test]
     fn a_steady_inflow_takes_in_u_h_per_second() {
         // u = 0.5 m/s, η = 0.4 m (4 levels of 0.1 m), 2 s: 0.4 m² in, i.e. 40 particles
-        let mut i = inlet(Forcing::Bore { level0: 0.4, level: 0.4, speed: 0.5, start: 0.0, ramp: 0.0 });
+        let i = inlet(Forcing::Bore { level0: 0.4, level: 0.4, speed: 0.5, start: 0.0, ramp: 0.0 });
         let mut s = sub();
         let mut ps = Particles::default();
         i.initial(1000.0, 9.81, &mut ps);
         s.append_owned(&ps);
+        let mut f = Inflow { inlets: vec![i], ..Default::default() };
         let mut total = InflowTally::default();
-        for step in 0..200 {
-            i.advance(&mut s, (step as f64 * 0.01, 0.01), (1000.0, 9.81), &|_| true, &mut total);
+        for k in 0..200 {
+            step(&mut f, &mut s, k, &mut total);
         }
         let [fluid, _, _, inlet] = s.particles.count_by_kind_of(s.n_owned());
         assert_eq!(fluid, 40);
@@ -492,7 +511,7 @@ mod tests {
 
     #[test]
     fn backflow_drops_the_buffer_and_removes_fluid_behind_the_plane() {
-        let mut i = inlet(Forcing::Table {
+        let i = inlet(Forcing::Table {
             time: vec![0.0, 1.0, 1.01, 3.0],
             level: vec![0.3; 4],
             speed: vec![0.5, 0.5, -0.5, -0.5],
@@ -501,13 +520,14 @@ mod tests {
         let mut ps = Particles::default();
         i.initial(1000.0, 9.81, &mut ps);
         s.append_owned(&ps);
+        let mut f = Inflow { inlets: vec![i], ..Default::default() };
         let mut total = InflowTally::default();
-        for step in 0..300 {
-            i.advance(&mut s, (step as f64 * 0.01, 0.01), (1000.0, 9.81), &|_| true, &mut total);
+        for n in 0..300 {
+            step(&mut f, &mut s, n, &mut total);
             // the fluid does not move here: a backflow past the plane is what removes it
             for k in 0..s.n_owned() {
                 if s.particles.kind[k] == Kind::Fluid {
-                    let u = i.state(step as f64 * 0.01, 9.81).1;
+                    let u = f.inlets[0].state(n as f64 * 0.01, 9.81).1;
                     s.particles.pos[k][0] += u * 0.01;
                 }
             }

@@ -91,24 +91,7 @@ impl PolygonWalls {
     /// sites' cells, whose face is dx/2 in front of the wall particle layer: the shortest
     /// way out along ±x, ±z in steps of dx/8 up to `limit` (0 outside).
     pub fn depth_inside(&self, x: [f64; 2], limit: f64) -> f64 {
-        if !self.solid_cell(x) {
-            return 0.0;
-        }
-        let step = self.dx / 8.0;
-        let mut s = step;
-        while s < limit {
-            for a in 0..2 {
-                for sign in [-1.0, 1.0] {
-                    let mut p = x;
-                    p[a] += sign * s;
-                    if !self.solid_cell(p) {
-                        return s;
-                    }
-                }
-            }
-            s += step;
-        }
-        limit
+        crate::site::way_out(x, self.dx / 8.0, limit, |p| self.solid_cell(p))
     }
 
     fn open(&self, k: [i64; 2]) -> bool {
@@ -147,7 +130,7 @@ impl PolygonWalls {
             }
             l + 1
         };
-        let offsets = parent_offsets(l - 1);
+        let offsets = crate::site::parent_offsets::<2>(l - 1);
         for i in self.lo[0]..self.hi[0] {
             for j in self.lo[1]..self.hi[1] {
                 let d = depth([i, j]);
@@ -199,16 +182,6 @@ impl PolygonWalls {
         let h = 0.5 * self.dx;
         ([a[0] - h, a[1] - h], [b[0] + h, b[1] + h])
     }
-}
-
-/// 2-D offsets within Chebyshev radius `m`, nearest first (as [`crate::site`]'s).
-fn parent_offsets(m: i64) -> Vec<[i64; 2]> {
-    let mut v: Vec<[i64; 2]> = (-m..=m).flat_map(|a| (-m..=m).map(move |b| [a, b])).filter(|o| *o != [0, 0]).collect();
-    v.sort_by_key(|o| {
-        let first = if o[0] != 0 { 0 } else { 1 };
-        (o[0] * o[0] + o[1] * o[1], first, -o[first].signum(), -o[0], -o[1])
-    });
-    v
 }
 
 #[cfg(test)]

@@ -102,24 +102,7 @@ impl SiteWalls {
     /// How far `x` is inside the solid [m]: the shortest way out along ±x, ±y, ±z, found
     /// in steps of dx/8 up to `limit` (0 in open space; `limit` if no way out is nearer).
     pub fn depth_inside(&self, x: [f64; 3], limit: f64, scratch: &mut Vec<Interval>) -> f64 {
-        if self.solid_at(x, scratch).is_none() {
-            return 0.0;
-        }
-        let step = self.dx / 8.0;
-        let mut s = step;
-        while s < limit {
-            for a in 0..3 {
-                for sign in [-1.0, 1.0] {
-                    let mut p = x;
-                    p[a] += sign * s;
-                    if self.solid_at(p, scratch).is_none() {
-                        return s;
-                    }
-                }
-            }
-            s += step;
-        }
-        limit
+        way_out(x, self.dx / 8.0, limit, |p| self.solid_at(p, scratch).is_some())
     }
 
     /// The centres of the lowest and highest sites of the id lattice.
@@ -305,7 +288,7 @@ impl SiteWalls {
             }
             depth[(i as usize * dw[1] + j as usize) * nz + (k[2] - z0) as usize]
         };
-        let offsets = parent_offsets(m_depth);
+        let offsets = parent_offsets::<3>(m_depth);
         let wanted: std::collections::HashSet<Tile> = tiles.iter().copied().collect();
         for i in p0[0]..p1[0] {
             for j in p0[1]..p1[1] {
@@ -351,22 +334,53 @@ impl SiteWalls {
     }
 }
 
-/// Offsets within Chebyshev radius `m`, nearest first: by squared length, then the lowest
-/// axis along which they move, then the positive side (a dummy's parent search order).
-fn parent_offsets(m: i64) -> Vec<[i64; 3]> {
-    let mut v = Vec::new();
-    for a in -m..=m {
-        for b in -m..=m {
-            for c in -m..=m {
-                if (a, b, c) != (0, 0, 0) {
-                    v.push([a, b, c]);
+/// How far `x` is inside what `solid` says is solid: the shortest way out along the ±
+/// axes, in `step`s up to `limit` (0 when `x` is not solid; `limit` if no way out is
+/// nearer).
+pub(crate) fn way_out<const N: usize>(
+    x: [f64; N],
+    step: f64,
+    limit: f64,
+    mut solid: impl FnMut([f64; N]) -> bool,
+) -> f64 {
+    if !solid(x) {
+        return 0.0;
+    }
+    let mut s = step;
+    while s < limit {
+        for a in 0..N {
+            for sign in [-1.0, 1.0] {
+                let mut p = x;
+                p[a] += sign * s;
+                if !solid(p) {
+                    return s;
                 }
             }
         }
+        s += step;
     }
-    let key = |o: &[i64; 3]| {
-        let first = (0..3).find(|&a| o[a] != 0).unwrap_or(0);
-        (o[0] * o[0] + o[1] * o[1] + o[2] * o[2], first, -o[first].signum(), -o[0], -o[1], -o[2])
+    limit
+}
+
+/// Offsets within Chebyshev radius `m` in `N` dimensions, nearest first: by squared
+/// length, then the lowest axis along which they move, then the positive side (a dummy's
+/// parent search order; polygon walls use it in 2-D).
+pub(crate) fn parent_offsets<const N: usize>(m: i64) -> Vec<[i64; N]> {
+    let side = (2 * m + 1) as usize;
+    let mut v: Vec<[i64; N]> = (0..side.pow(N as u32))
+        .map(|mut n| {
+            let mut o = [0i64; N];
+            for a in (0..N).rev() {
+                o[a] = (n % side) as i64 - m;
+                n /= side;
+            }
+            o
+        })
+        .filter(|o| o.iter().any(|&c| c != 0))
+        .collect();
+    let key = |o: &[i64; N]| {
+        let first = (0..N).find(|&a| o[a] != 0).unwrap_or(0);
+        (o.iter().map(|c| c * c).sum::<i64>(), first, -o[first].signum(), o.map(|c| -c))
     };
     v.sort_by_key(key);
     v
