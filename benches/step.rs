@@ -88,6 +88,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         allow_negative_pressure: false,
         lattice_normalisation: true,
         ghost_surface: true,
+        shifting: None,
         time_step: TimeStepPolicy::Fixed { dt: 0.05 * h / (2.0 * G * column_height).sqrt() },
     }
 }

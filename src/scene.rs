@@ -308,6 +308,13 @@ pub struct Pressure {
     pub lattice_normalisation: bool,
     #[serde(default = "yes")]
     pub ghost_surface: bool,
+    /// eisph, isph: A of the particle shift δr = −A h |u| Δt ∇C (Lind et al. 2012;
+    /// tangential only at the free surface, `eisph_physics::shifting`); 0: no shifting.
+    #[serde(default)]
+    pub shifting: f64,
+    /// eisph, isph: the largest shift of one step over dx.
+    #[serde(default = "default_shifting_max")]
+    pub shifting_max_over_dx: f64,
     /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -326,6 +333,10 @@ pub struct Pressure {
     /// wcsph: acoustic Courant number, Δt ≤ C h / (c0 + |u|max).
     #[serde(default = "default_acoustic_cfl")]
     pub acoustic_cfl: f64,
+}
+
+fn default_shifting_max() -> f64 {
+    0.2
 }
 
 fn default_tolerance() -> f64 {
@@ -376,6 +387,8 @@ impl Default for Pressure {
             negative_pressure: NegativePressure::default(),
             lattice_normalisation: true,
             ghost_surface: true,
+            shifting: 0.0,
+            shifting_max_over_dx: default_shifting_max(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             sound_speed_m_s: None,
@@ -704,6 +717,16 @@ impl Scene {
         }
         if p.sweeps == 0 {
             return Err(invalid("pressure.sweeps", "must be at least 1"));
+        }
+        non_negative("pressure.shifting", p.shifting)?;
+        if p.shifting > 0.0 && p.solver == PressureSolver::Wcsph {
+            return Err(invalid("pressure.shifting", "applies to eisph and isph (wcsph has δ-SPH diffusion)"));
+        }
+        if !(p.shifting_max_over_dx > 0.0 && p.shifting_max_over_dx <= 0.5) {
+            return Err(invalid(
+                "pressure.shifting_max_over_dx",
+                format!("{} is outside 0 … 0.5 (a fraction of dx per step)", p.shifting_max_over_dx),
+            ));
         }
         if !(p.tolerance > 0.0 && p.tolerance < 1.0) {
             return Err(invalid(

@@ -12,6 +12,7 @@ use eisph_physics::boundary::{Growth, PolygonWalls, SiteWalls, WallSet, WallSour
 use eisph_physics::geometry::{Aabb, BoxWalls, GeometryError, block_sites, wall_layers};
 use eisph_physics::inflow::Inflow;
 use eisph_physics::neighbours::CellGrid;
+use eisph_physics::shifting::Shifting;
 use eisph_physics::{Kind, Params, Particles, Solver, TimeStepPolicy, Vector};
 use std::sync::Arc;
 use thiserror::Error;
@@ -63,6 +64,8 @@ pub fn params(scene: &Scene) -> Params {
         allow_negative_pressure: p.negative_pressure == NegativePressure::Allow,
         lattice_normalisation: p.lattice_normalisation,
         ghost_surface: p.ghost_surface,
+        shifting: (p.shifting > 0.0)
+            .then_some(Shifting { coefficient: p.shifting, max_over_dx: p.shifting_max_over_dx }),
         time_step: match scene.time_step {
             TimeStep::Fixed { dt_s } => TimeStepPolicy::Fixed { dt: dt_s },
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {

@@ -22,6 +22,7 @@ pub mod particles;
 pub mod piston;
 pub mod polygon;
 pub mod probes;
+pub mod shifting;
 pub mod site;
 pub mod solver;
 pub mod stages;

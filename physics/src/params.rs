@@ -2,6 +2,7 @@
 //! stage constants derived from it.
 
 use crate::kernel::{Kernel, KernelKind};
+use crate::shifting::{ShiftConstants, Shifting};
 use crate::stages::{self, Constants, WallPressure, Wcsph};
 use serde::{Deserialize, Serialize};
 
@@ -65,6 +66,9 @@ pub struct Params {
     /// Let missing kernel support at a free surface act as zero-pressure neighbours in the
     /// pressure sweep (denominator max(Σa, A0), see [`crate::stages`]).
     pub ghost_surface: bool,
+    /// Particle shifting in the correction ([`crate::shifting`]; none: off).
+    #[serde(default)]
+    pub shifting: Option<Shifting>,
     pub time_step: TimeStepPolicy,
 }
 
@@ -104,6 +108,7 @@ impl Params {
             wall_pressure: self.wall_pressure,
             wall_gap: 0.5 * self.dx,
             wall_damping: self.wall_damping,
+            shifting: self.shifting.map(|s| ShiftConstants::new(&s, h, self.dx, dim)),
         }
     }
 

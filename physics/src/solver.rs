@@ -106,6 +106,8 @@ pub(crate) struct Scratch<const D: usize> {
     pub(crate) acc: Vec<Vector<D>>,
     /// Normal speed the wall guard took from each fluid particle this step.
     pub(crate) guard: Vec<f64>,
+    /// Particle shift of each fluid particle this step ([`crate::shifting`]).
+    pub(crate) shift: Vec<Vector<D>>,
     /// WCSPH: the state at the start of the step.
     pub(crate) x0: Vec<Vector<D>>,
     pub(crate) u0: Vec<Vector<D>>,
@@ -459,6 +461,7 @@ impl<const D: usize> Solver<D> {
         s.p_next.resize(n, 0.0);
         s.acc.resize(n, Vector::ZERO);
         s.guard.resize(n, 0.0);
+        s.shift.resize(n, Vector::ZERO);
         Ok(())
     }
 
@@ -590,14 +593,15 @@ impl<const D: usize> Solver<D> {
         run.run(
             "correct",
             blocks,
-            (&mut self.scratch.acc[..], &mut self.scratch.guard[..]),
+            ((&mut self.scratch.acc[..], &mut self.scratch.guard[..]), &mut self.scratch.shift[..]),
             &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p, vel_star, dt, out),
             None,
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })?;
         let n = self.sub.n_owned();
         let ps = &mut self.sub.particles;
-        let (vs, acc, guard) = (&self.scratch.vel_star, &self.scratch.acc, &self.scratch.guard);
+        let (vs, acc, guard, shift) =
+            (&self.scratch.vel_star, &self.scratch.acc, &self.scratch.guard, &self.scratch.shift);
         let mut tally = Tally::new(dt);
         let mut most = 0.0;
         for i in 0..n {
@@ -614,7 +618,7 @@ impl<const D: usize> Solver<D> {
             let u = vs[i] + acc[i] * dt;
             let a = (u - ps.vel[i]) * (1.0 / dt);
             ps.vel[i] = u;
-            ps.pos[i] += u * dt;
+            ps.pos[i] += u * dt + shift[i];
             tally.add(i, u.norm2(), a.norm2(), true, c.mass);
         }
         Ok(tally.finish(ps, self.steps, self.time, "non-finite velocity"))

@@ -1,13 +1,14 @@
 //! The weakly compressible reference solver on the same particles and stages (the
 //! DualSPHysics baseline, [`crate::params::PressureModel::Wcsph`]): Tait equation of
 //! state, δ-SPH density diffusion, Monaghan viscosity, dynamic boundary particles and the
-//! symplectic predictor–corrector, all in [`crate::stages::wcsph_rates`] and below.
+//! symplectic predictor–corrector, all in [`wcsph_rates`] and below.
 
 use crate::error::{ExchangeError, SolverError};
 use crate::exchange::{Exchange, Field};
+use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
 use crate::solver::{Solver, StepStats, Tally};
-use crate::stages::{self, Wcsph};
+use crate::stages::{Constants, Wcsph};
 use crate::vector::Vector;
 use eisph_runtime::stage::Stage;
 
@@ -145,9 +146,74 @@ impl<const D: usize> Solver<D> {
             "wcsph_rates",
             blocks,
             (&mut self.scratch.acc[..], &mut self.scratch.source[..]),
-            &|b, out| stages::wcsph_rates(&c, w, b, kind, pos, vel, rho, p, g, out),
+            &|b, out| wcsph_rates(&c, w, b, kind, pos, vel, rho, p, g, out),
             None,
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })
+    }
+}
+
+/// WCSPH rates in one pass: the acceleration of fluid particles and the density rate of
+/// every particle (continuity; for walls and dummies the dynamic boundary condition of
+/// Crespo et al. 2007: boundary particles gain density as fluid approaches).
+///
+/// ```text
+/// dρ_i/dt = Σ_j m_j (u_i − u_j)·∇W_ij + δ h c0 Σ_j 2 (ρ_j − ρ_i − ρ^H_ji) (r_ji·∇W_ij)/(r² + η²) V_j
+/// du_i/dt = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j² + Π_ij) ∇W_ij + ⟨ν∇²u⟩_i + g
+/// Π_ij = −α_av c0 h (u_ij·r_ij) / (ρ̄_ij (r² + η²)) when u_ij·r_ij < 0
+/// ```
+/// (density diffusion of Molteni & Colagrossi 2009 for fluid pairs only, less the
+/// hydrostatic density difference ρ^H_ji = ρ0² g·(x_j − x_i)/(γB) as in Fourtakas et al.
+/// 2019 and DualSPHysics' default, without which diffusion flattens the hydrostatic
+/// density profile next to walls; artificial viscosity of Monaghan 1992.)
+#[allow(clippy::too_many_arguments)]
+pub fn wcsph_rates<const D: usize>(
+    c: &Constants,
+    w: &Wcsph,
+    nb: &BlockNeighbours,
+    kind: &[Kind],
+    pos: &[Vector<D>],
+    vel: &[Vector<D>],
+    rho: &[f64],
+    p: &[f64],
+    gravity: Vector<D>,
+    (acc_out, drho_out): (&mut [Vector<D>], &mut [f64]),
+) {
+    let k = &c.kernel;
+    let h = k.h();
+    // ρ^H_j − ρ^H_i = ρ0² g·(x_j − x_i) / (γ B), the Tait law linearised at ρ0
+    let hydro = c.rho0 * c.rho0 / (w.gamma * w.stiffness);
+    for (li, i) in nb.range().enumerate() {
+        let (xi, ui, rhoi) = (pos[i], vel[i], rho[i]);
+        let fluid = kind[i] == Kind::Fluid;
+        let pi = p[i] / (rhoi * rhoi);
+        let (mut drho, mut grad, mut visc) = (0.0, Vector::ZERO, Vector::ZERO);
+        for &j in nb.of(li) {
+            let j = j as usize;
+            let r = xi - pos[j];
+            let r2 = r.norm2();
+            let f = k.f(r2.sqrt());
+            let gradw = r * f;
+            let uij = ui - vel[j];
+            drho += c.mass * uij.dot(gradw);
+            if !fluid {
+                continue;
+            }
+            if kind[j] == Kind::Fluid {
+                // r_ji·∇W_ij = −F r²; the hydrostatic part of ρ_j − ρ_i is not diffused
+                let hydrostatic = hydro * gravity.dot(-r);
+                let diff = rho[j] - rhoi - hydrostatic;
+                drho += w.delta * h * w.c0 * 2.0 * diff * (-f * r2) / (r2 + c.eta2) * (c.mass / rho[j]);
+            }
+            let mut term = pi + p[j] / (rho[j] * rho[j]);
+            let ur = uij.dot(r);
+            if ur < 0.0 {
+                term -= w.alpha_av * w.c0 * h * ur / (0.5 * (rhoi + rho[j]) * (r2 + c.eta2));
+            }
+            grad += gradw * (c.mass * term);
+            visc -= uij * (c.nu * c.laplacian_weight(r2, f));
+        }
+        drho_out[li] = drho;
+        acc_out[li] = if fluid { visc + gravity - grad } else { Vector::ZERO };
     }
 }

@@ -413,7 +413,18 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     let still = vec![Vector::ZERO; ps.len()];
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
         let mut guard = vec![0.0; out.len()];
-        stages::pressure_acceleration(&c, bl, &ps.kind, &ps.pos, &ps.rho, &ps.p, &still, 1e-6, (out, &mut guard));
+        let mut shift = vec![Vector::ZERO; out.len()];
+        stages::pressure_acceleration(
+            &c,
+            bl,
+            &ps.kind,
+            &ps.pos,
+            &ps.rho,
+            &ps.p,
+            &still,
+            1e-6,
+            ((out, &mut guard), &mut shift),
+        );
         assert!(guard.iter().all(|&g| g == 0.0));
     });
     // −(1/ρ)∇p: the symmetric sum is Σ_j m (p_i + p_j)/ρ0² F r_ij = κ b/ρ0 on the lattice.

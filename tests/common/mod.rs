@@ -209,3 +209,42 @@ pub fn count_snapshots(scene: &Scene, out: &Path) -> SnapshotCount {
     }
     c
 }
+
+/// Of each snapshot in `out/snapshots` (in step order), the share of fluid particles whose
+/// nearest fluid neighbour is closer than `distance` — particle clumping counted as a
+/// user's script would, from the files alone (a cell grid of edge `distance`).
+pub fn crowded_shares(out: &Path, dim: usize, distance: f64) -> Vec<(PathBuf, f64)> {
+    let mut shares = Vec::new();
+    for path in snapshots(out) {
+        let file = hdf5_pure::File::open(&path).expect("hdf5");
+        let kind = file.dataset("kind").unwrap().read_u64().unwrap();
+        let pos = file.dataset("pos").unwrap().read_f64().unwrap();
+        let fluid: Vec<&[f64]> = pos.chunks_exact(dim).zip(&kind).filter(|(_, k)| **k == 0).map(|(x, _)| x).collect();
+        let cell = |x: &[f64]| -> Vec<i64> { x.iter().map(|v| (v / distance).floor() as i64).collect() };
+        let mut cells: std::collections::HashMap<Vec<i64>, Vec<usize>> = std::collections::HashMap::new();
+        for (i, x) in fluid.iter().enumerate() {
+            cells.entry(cell(x)).or_default().push(i);
+        }
+        let offsets: Vec<Vec<i64>> =
+            (0..3i64.pow(dim as u32)).map(|k| (0..dim).map(|a| (k / 3i64.pow(a as u32)) % 3 - 1).collect()).collect();
+        let crowded = fluid
+            .iter()
+            .enumerate()
+            .filter(|(i, x)| {
+                let home = cell(x);
+                offsets.iter().any(|o| {
+                    let c: Vec<i64> = home.iter().zip(o).map(|(a, b)| a + b).collect();
+                    cells.get(&c).is_some_and(|list| {
+                        list.iter().any(|&j| {
+                            j != *i
+                                && fluid[j].iter().zip(x.iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>()
+                                    < distance * distance
+                        })
+                    })
+                })
+            })
+            .count();
+        shares.push((path, crowded as f64 / fluid.len().max(1) as f64));
+    }
+    shares
+}

@@ -35,6 +35,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         allow_negative_pressure: false,
         lattice_normalisation: normalise,
         ghost_surface: false,
+        shifting: None,
         time_step: TimeStepPolicy::Fixed { dt: 5e-4 },
     }
 }

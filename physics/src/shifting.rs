@@ -1,0 +1,187 @@
+//! Particle shifting: fluid particles move a little across the streamlines, from where
+//! they crowd to where they are sparse, so that the particle distribution stays close to
+//! a lattice (Xu et al. 2009; Lind et al. 2012, J. Comput. Phys. 231, 1499; free-surface
+//! treatment after Khayyer et al. 2017, Appl. Ocean Res. 62, 106).
+//!
+//! ```text
+//! ∇C_i  = Σ_j V_j ∇W_ij            (all kinds: walls and dummies fill the support as fluid)
+//! δr_i  = −D_i ∇C_i,  D_i = A h |u_i| Δt                           [Lind et al. 2012]
+//! at and next to the free surface (ρ_i or a water neighbour's ⟨ρ⟩ below β ρ0) only the
+//! part tangential to the surface:  δr_i = −D_i (I − n_i ⊗ n_i) ∇C_i,
+//! n_i = ∇ρ_i / |∇ρ_i|,  ∇ρ_i = Σ_water j V_j (⟨ρ_j⟩ − ⟨ρ_i⟩) ∇W_ij
+//! |δr_i| ≤ s_max dx
+//! ```
+//!
+//! A naive Fickian shift pushes surface particles out of the fluid (∇C points inwards
+//! wherever the support is cut off by the surface); keeping only the tangential part
+//! there is what the design notes ask for. The normal is not ∇C itself — its projection
+//! would vanish — but the gradient of the summation density, which falls smoothly over a
+//! kernel width towards the surface and so gives the same direction to the surface
+//! particles and to the layers beneath them, whose own ∇C is the disorder to remove.
+//!
+//! The shift is computed in the correction pass from the positions the step's lists were
+//! built on and added to Δt u; velocity and pressure are not re-interpolated to the new
+//! position (a second-order correction most ISPH codes leave out). It needs nothing of the
+//! neighbours that the step has not exchanged already (positions, ⟨ρ⟩), so it costs no
+//! pass and no message, and every decomposition shifts every particle by the same bits.
+
+use crate::particles::Kind;
+use crate::stages::Constants;
+use crate::vector::Vector;
+use serde::{Deserialize, Serialize};
+
+/// A scene's shifting options.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Shifting {
+    /// A of D = A h |u| Δt (Lind et al. 2012 use 1–6).
+    pub coefficient: f64,
+    /// The largest shift of one step over dx.
+    pub max_over_dx: f64,
+}
+
+/// What the correction stage needs of [`Shifting`], in lengths of the run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShiftConstants {
+    /// A h [m].
+    pub coefficient_h: f64,
+    /// s_max dx [m].
+    pub max_step: f64,
+    /// V_j = dx^D [m^D].
+    pub volume: f64,
+}
+
+impl ShiftConstants {
+    pub fn new(s: &Shifting, h: f64, dx: f64, dim: usize) -> Self {
+        Self { coefficient_h: s.coefficient * h, max_step: s.max_over_dx * dx, volume: dx.powi(dim as i32) }
+    }
+}
+
+/// A particle's sums over its neighbours.
+pub(crate) struct ShiftSums<const D: usize> {
+    grad_c: Vector<D>,
+    grad_rho: Vector<D>,
+    near_surface: bool,
+}
+
+impl<const D: usize> ShiftSums<D> {
+    #[inline]
+    pub(crate) fn new() -> Self {
+        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, near_surface: false }
+    }
+
+    /// Neighbour j at r = x_i − x_j with F(|r|), its kind and ⟨ρ_j⟩, of particle i with ⟨ρ_i⟩.
+    #[inline]
+    pub(crate) fn add(&mut self, c: &Constants, (r, f): (Vector<D>, f64), kind: Kind, (rho_j, rho_i): (f64, f64)) {
+        self.grad_c += r * f;
+        if kind.is_water() {
+            self.grad_rho += r * (f * (rho_j - rho_i));
+            self.near_surface |= c.free_surface(rho_j);
+        }
+    }
+
+    /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt.
+    #[inline]
+    pub(crate) fn shift(self, c: &Constants, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
+        let mut g = self.grad_c * s.volume;
+        if self.near_surface || c.free_surface(rho) {
+            let n2 = self.grad_rho.norm2();
+            if n2 == 0.0 {
+                return Vector::ZERO; // alone: no surface to keep, nothing to order
+            }
+            let n = self.grad_rho * (1.0 / n2.sqrt());
+            g -= n * g.dot(n);
+        }
+        let dr = g * (-s.coefficient_h * speed * dt);
+        let len = dr.norm();
+        if len > s.max_step { dr * (s.max_step / len) } else { dr }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::KernelKind;
+    use crate::params::{Params, PressureModel, TimeStepPolicy};
+    use crate::stages::WallPressure;
+
+    fn constants() -> (Constants, ShiftConstants, f64) {
+        let p = Params {
+            dx: 0.01,
+            h_over_dx: 1.4,
+            kernel: KernelKind::WendlandC2,
+            rho0: 1000.0,
+            nu: 1e-6,
+            gravity: 9.81,
+            gravity_ramp: 0.0,
+            alpha: 0.0,
+            beta: 0.95,
+            sweeps: 1,
+            pressure: PressureModel::Eisph,
+            wall_pressure: WallPressure::Extrapolated,
+            wall_damping: 0.1,
+            allow_negative_pressure: false,
+            lattice_normalisation: true,
+            ghost_surface: true,
+            shifting: None,
+            time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
+        };
+        let c = p.constants(2);
+        let s = ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, p.h(), p.dx, 2);
+        (c, s, p.dx)
+    }
+
+    /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
+    fn sums(c: &Constants, xi: Vector<2>, others: &[Vector<2>], rho: &dyn Fn(Vector<2>) -> f64) -> ShiftSums<2> {
+        let mut s = ShiftSums::new();
+        for &xj in others {
+            let r = xi - xj;
+            if r.norm2() > 0.0 && r.norm() < c.kernel.support() {
+                s.add(c, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+            }
+        }
+        s
+    }
+
+    fn lattice(dx: f64, n: i32, top: i32) -> Vec<Vector<2>> {
+        (-n..=n).flat_map(|i| (-n..=top).map(move |k| Vector([i as f64 * dx, k as f64 * dx]))).collect()
+    }
+
+    #[test]
+    fn a_crowded_particle_moves_away_from_its_neighbour() {
+        let (c, s, dx) = constants();
+        let mut pts = lattice(dx, 6, 6);
+        let xi = Vector([0.3 * dx, 0.0]); // pushed towards (dx, 0)
+        pts.retain(|x| x.norm2() > 0.0);
+        let dr = sums(&c, xi, &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 1.0, 1e-3);
+        assert!(dr[0] < 0.0, "moves back towards the hole it left: {dr:?}");
+        assert!(dr[1].abs() < 1e-12 * dx, "symmetric across x: {dr:?}");
+        assert!(dr.norm() <= s.max_step * (1.0 + 1e-12));
+    }
+
+    #[test]
+    fn a_surface_particle_is_not_pushed_out_of_the_fluid() {
+        let (c, s, dx) = constants();
+        // fluid below z = 0; the surface row at z = 0, ⟨ρ⟩ falling towards it
+        let pts = lattice(dx, 6, 0);
+        let rho = |x: Vector<2>| c.rho0 * (1.0 - 0.05 * (x[1] / dx + 2.0).max(0.0));
+        let xi = Vector([0.0, 0.0]);
+        let others: Vec<_> = pts.iter().copied().filter(|x| x.norm2() > 0.0).collect();
+        let naive = sums(&c, xi, &others, &rho).grad_c * (-1.0);
+        assert!(naive[1] > 0.0, "a plain Fickian shift would lift it out");
+        let dr = sums(&c, xi, &others, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
+        assert!(dr[1].abs() < 1e-9 * dx, "only the tangential part: {dr:?}");
+        // beside a crowded surface neighbour it still moves along the surface
+        let mut crowded = others.clone();
+        crowded.push(Vector([0.4 * dx, 0.0]));
+        let dr = sums(&c, xi, &crowded, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
+        assert!(dr[0] < 0.0, "away from the crowding along the surface: {dr:?}");
+    }
+
+    #[test]
+    fn a_still_particle_does_not_move() {
+        let (c, s, dx) = constants();
+        let pts = lattice(dx, 4, 4);
+        let dr = sums(&c, Vector([0.3 * dx, 0.0]), &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 0.0, 1e-3);
+        assert_eq!(dr, Vector::ZERO);
+    }
+}
