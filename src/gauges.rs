@@ -439,14 +439,22 @@ impl<const D: usize> Gauges<D> {
     }
 
     fn read_reference(&self, r: &crate::scene::Reference) -> Result<Vec<(f64, f64)>, GaugeError> {
-        let file = if r.file.is_absolute() { r.file.clone() } else { self.scene_dir.join(&r.file) };
-        let time = r.time_column.clone().unwrap_or_else(|| "time".into());
-        Ok(match r.format {
-            ReferenceFormat::FrontTable => reference::read_front_table(&file, &r.series)?,
-            ReferenceFormat::Csv => reference::read_csv_columns(&file, &time, &r.series)?,
-            ReferenceFormat::TrixiJson => reference::read_trixi_series(&file, &r.series)?,
-            ReferenceFormat::SphericTest2 => reference::read_spheric_test2(&file, &r.series)?,
-        })
+        Ok(read_reference(&self.scene_dir, r)?)
+    }
+}
+
+/// A gauge's reference series in its own units (file relative to `scene_dir`).
+pub fn read_reference(
+    scene_dir: &Path,
+    r: &crate::scene::Reference,
+) -> Result<Vec<(f64, f64)>, reference::ReferenceError> {
+    let file = if r.file.is_absolute() { r.file.clone() } else { scene_dir.join(&r.file) };
+    let time = r.time_column.clone().unwrap_or_else(|| "time".into());
+    match r.format {
+        ReferenceFormat::FrontTable => reference::read_front_table(&file, &r.series),
+        ReferenceFormat::Csv => reference::read_csv_columns(&file, &time, &r.series),
+        ReferenceFormat::TrixiJson => reference::read_trixi_series(&file, &r.series),
+        ReferenceFormat::SphericTest2 => reference::read_spheric_test2(&file, &r.series),
     }
 }
 

@@ -78,9 +78,16 @@ enum Command {
         /// (keys: dx, h_over_dx, pressure, sweeps, alpha, beta, tolerance, dt, cfl, end_time).
         #[arg(long, required = true)]
         vary: Vec<String>,
-        /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)) or front (front gauge against its reference).
+        /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)), front (front gauge
+        /// against its reference), pressure:NAME (that pressure gauge against its reference:
+        /// RMS, first peak, correlation) or pressure (every pressure gauge with a reference;
+        /// the error is the largest RMS).
         #[arg(long, default_value = "auto")]
         error: String,
+        /// Pressure errors over this time window, in the reference's time units (default:
+        /// the reference's span, cut to the simulated time).
+        #[arg(long, value_delimiter = ',', value_name = "T0,T1", allow_negative_numbers = true)]
+        window: Option<Vec<f64>>,
         /// Output folder (default: out/<scene name>-study).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -174,7 +181,11 @@ fn main() -> ExitCode {
                 || e.downcast_ref::<check::CheckError>().is_some()
                 || matches!(
                     e.downcast_ref::<eisph::study::StudyError>(),
-                    Some(eisph::study::StudyError::Vary(_) | eisph::study::StudyError::Scene(_))
+                    Some(
+                        eisph::study::StudyError::Vary(_)
+                            | eisph::study::StudyError::Input { .. }
+                            | eisph::study::StudyError::Scene(_)
+                    )
                 )
                 || e.downcast_ref::<eisph::stress::StressError>().is_some_and(|e| e.bad_input())
                 || matches!(
@@ -293,13 +304,24 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             say!("output in {}", out.display());
             Ok(())
         }
-        Command::Study { scene, vary, error, out, ranks, threads, quiet } => {
+        Command::Study { scene, vary, error, window, out, ranks, threads, quiet } => {
             let metric: eisph::study::Metric =
                 error.parse().map_err(|m: String| check::CheckError::new("--error", m))?;
+            let window = match window.as_deref() {
+                None => None,
+                Some(&[t0, t1]) => Some((t0, t1)),
+                Some(w) => {
+                    return Err(
+                        check::CheckError::new("--window", format!("want T0,T1, not {} values", w.len())).into()
+                    );
+                }
+            };
             at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
             let out = out.unwrap_or_else(|| eisph::study::default_out(&scene));
             let cfg = eisph::study::StudyConfig { ranks, threads, progress: !quiet };
-            let Some(outcomes) = eisph::study::study(&scene, &vary, metric, &out, &cfg)? else { return Ok(()) };
+            let Some(outcomes) = eisph::study::study(&scene, &vary, &metric, window, &out, &cfg)? else {
+                return Ok(());
+            };
             for o in &outcomes {
                 let label: Vec<String> = o.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
                 say!(

@@ -249,17 +249,23 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {
 }
 
 /// The scene's gauges at every gauge interval: each rank's samples gathered on rank 0,
-/// which records them and rewrites `gauges.csv`.
+/// which records them and rewrites `gauges.csv` (unless made [`GaugeSampler::in_memory`]).
 pub struct GaugeSampler<'a, const D: usize> {
     pub gauges: Gauges<D>,
     schedule: Schedule,
-    out: &'a Path,
+    out: Option<&'a Path>,
 }
 
 impl<'a, const D: usize> GaugeSampler<'a, D> {
     pub fn new(scene: &Scene, gauges: Gauges<D>, out: &'a Path) -> Self {
+        Self { out: Some(out), ..Self::in_memory(scene, gauges) }
+    }
+
+    /// Samples as [`GaugeSampler::new`] does but writes nothing: the series stay in
+    /// `gauges` (a study reads them at the end).
+    pub fn in_memory(scene: &Scene, gauges: Gauges<D>) -> Self {
         let interval = scene.simulation.gauge_interval_s.unwrap_or(scene.simulation.output_interval_s);
-        Self { gauges, schedule: Schedule::new(interval), out }
+        Self { gauges, schedule: Schedule::new(interval), out: None }
     }
 
     fn sample<C: Comm + ?Sized>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
@@ -276,7 +282,9 @@ impl<'a, const D: usize> GaugeSampler<'a, D> {
                 .collect::<Result<Vec<_>, _>>()?;
             let s = &run.solver;
             self.gauges.record(s.time(), parts, s.constants(), s.params().dx);
-            self.gauges.write_csv(self.out)?;
+            if let Some(out) = self.out {
+                self.gauges.write_csv(out)?;
+            }
         }
         Ok(())
     }

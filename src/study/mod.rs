@@ -19,6 +19,24 @@
 //!   the error grows with resolution and says nothing about cost against accuracy. The
 //!   shift (`lead`) and the unshifted mean |ΔZ| (`secondary`) are in study.csv.
 //!
+//! - `pressure:NAME`: the pressure gauge NAME against its reference, by
+//!   [`crate::pressure_error`] — RMS difference, first peak (value and time, of a 0.05-wide
+//!   moving average inside the first impact window) of both, and correlation — in the
+//!   reference's units (its `scaling`: p/(ρ0 g H) against t √(g/H) for De Courcy's
+//!   sensors). The gauge is sampled as `eisph run` samples it (sensor-face average when it
+//!   has `sensor_diameter_m`) at the scene's gauge interval. The window is `--window
+//!   T0,T1` in the reference's time units, by default the reference's span; either is cut
+//!   to the simulated time. The error is the RMS; `secondary` |peak/reference peak − 1|;
+//!   `lead` the reference's peak time minus the simulation's. Each variant's gauge series
+//!   and plots against the reference go to `variant-<row>/` (gauges.csv, plots/).
+//! - `pressure`: every pressure gauge with a reference, each figured as above in its own
+//!   columns (`P1_rms`, `P1_peak`, `P1_ref_peak`, `P1_peak_time`, `P1_ref_peak_time`,
+//!   `P1_correlation`, and the window used, `P1_t0`, `P1_t1`); the error is the largest
+//!   RMS, `secondary` the largest peak error, `lead` the largest peak time difference.
+//!
+//! A pressure gauge that is not in the scene, is of another kind or has no reference, and
+//! a window outside a reference or after a variant's end, are errors before anything runs.
+//!
 //! `auto` picks `front` when the scene has a front gauge with a reference, else
 //! `hydrostatic`. Cost is the wall time of the step loop, µs per particle per step and the
 //! subdomain's bytes per particle. Written: `study.csv` (one row per variant, unstable
@@ -26,10 +44,14 @@
 //! log-log axes with one curve per solver setting (the points of a curve are its
 //! resolutions).
 
+mod pressure;
+
 use crate::driver::{Control, KnockOn, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
+use crate::gauges::Gauges;
 use crate::output::write_atomic;
 use crate::plot::{Figure, Series, write_png};
 use crate::reference;
+use crate::run::GaugeSampler;
 use crate::scene::{GaugeKind, ReferenceFormat, Scene, SceneError, TimeStep};
 use crate::setup;
 use eisph_physics::{Kind, Particles, StepStats, probes};
@@ -43,6 +65,9 @@ use thiserror::Error;
 pub enum StudyError {
     #[error("--vary: {0}")]
     Vary(String),
+    /// A user's mistake in another option (`--error`, `--window`).
+    #[error("{option}: {message}")]
+    Input { option: &'static str, message: String },
     #[error(transparent)]
     Scene(#[from] SceneError),
     #[error("{0}")]
@@ -53,6 +78,8 @@ pub enum StudyError {
     Output(#[from] crate::output::OutputError),
     #[error("{0}")]
     Plot(#[from] crate::plot::PlotError),
+    #[error(transparent)]
+    Gauge(#[from] crate::gauges::GaugeError),
     #[error("{0}")]
     Metric(String),
     #[error(transparent)]
@@ -66,11 +93,13 @@ impl KnockOn for StudyError {
 }
 
 /// What a variant's error is measured against.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Metric {
     Auto,
     Hydrostatic,
     Front,
+    /// One pressure gauge (`pressure:NAME`), or every one with a reference (`pressure`).
+    Pressure(Option<String>),
 }
 
 impl std::str::FromStr for Metric {
@@ -80,7 +109,37 @@ impl std::str::FromStr for Metric {
             "auto" => Ok(Metric::Auto),
             "hydrostatic" => Ok(Metric::Hydrostatic),
             "front" => Ok(Metric::Front),
-            _ => Err(format!("unknown error measure {s:?} (auto, hydrostatic, front)")),
+            "pressure" => Ok(Metric::Pressure(None)),
+            _ => match s.strip_prefix("pressure:").map(str::trim) {
+                Some("") => Err("pressure: wants a gauge name after the colon (pressure:P1)".into()),
+                Some(name) => Ok(Metric::Pressure(Some(name.to_string()))),
+                None => Err(format!("unknown error measure {s:?} (auto, hydrostatic, front, pressure, pressure:NAME)")),
+            },
+        }
+    }
+}
+
+/// The measure a study takes, resolved against its scene.
+enum Measure {
+    Hydrostatic,
+    Front,
+    Pressure(Vec<pressure::Target>),
+}
+
+impl Measure {
+    fn name(&self, metric: &Metric) -> String {
+        match (self, metric) {
+            (Measure::Hydrostatic, _) => "hydrostatic".into(),
+            (Measure::Front, _) => "front".into(),
+            (Measure::Pressure(_), Metric::Pressure(Some(g))) => format!("pressure:{g}"),
+            (Measure::Pressure(_), _) => "pressure".into(),
+        }
+    }
+
+    fn pressure_gauges(&self) -> Vec<String> {
+        match self {
+            Measure::Pressure(t) => t.iter().map(|t| t.name.clone()).collect(),
+            _ => Vec::new(),
         }
     }
 }
@@ -221,24 +280,29 @@ pub struct Outcome {
     pub wall_s: f64,
     pub us_per_particle_step: f64,
     pub bytes_per_particle: f64,
-    pub metric: &'static str,
+    pub metric: String,
     pub error: f64,
     /// Front: mean |ΔZ| without the time shift; hydrostatic: pressure noise
-    /// std(p − ρ0 g depth)/(ρ0 g H).
+    /// std(p − ρ0 g depth)/(ρ0 g H); pressure: the largest |peak/reference peak − 1|.
     pub secondary: f64,
-    /// Front: the time shift (lead of the simulation) removed from `error`.
+    /// Front: the time shift (lead of the simulation) removed from `error`; pressure: the
+    /// reference's first-peak time minus the simulation's, the largest of the gauges.
     pub lead: f64,
+    /// Pressure: each gauge's figures (None when the variant failed).
+    pub pressure: Vec<(String, Option<crate::pressure_error::PressureError>)>,
     pub isph_iterations_per_step: f64,
     /// Empty when the variant ran to its end.
     pub failure: String,
 }
 
 /// Runs the study on `ranks` ranks (or under MPI) and writes `study.csv` and `pareto.png`
-/// into `out`; rank 0 returns the outcomes.
+/// into `out`; rank 0 returns the outcomes. `window` (reference time units) is for the
+/// pressure measure only.
 pub fn study(
     path: &Path,
     vary: &[String],
-    metric: Metric,
+    metric: &Metric,
+    window: Option<(f64, f64)>,
     out: &Path,
     cfg: &StudyConfig,
 ) -> Result<Option<Vec<Outcome>>, StudyError> {
@@ -247,20 +311,39 @@ pub fn study(
     let combos = product(&axes);
     // every variant is checked before any runs
     let scenes: Vec<Scene> = combos.iter().map(|o| variant(&text, path, o)).collect::<Result<_, _>>()?;
-    let metric = match metric {
-        Metric::Auto if front_gauge(&scenes[0]).is_some() => Metric::Front,
-        Metric::Auto => Metric::Hydrostatic,
-        m => m,
-    };
-    if metric == Metric::Front && front_gauge(&scenes[0]).is_none() {
-        return Err(StudyError::Metric(format!(
-            "{}: the front error needs a [[gauge]] of type \"front\" with a front_table reference",
-            path.display()
-        )));
+    if window.is_some() && !matches!(metric, Metric::Pressure(_)) {
+        return Err(StudyError::Input { option: "--window", message: "applies to --error pressure only".into() });
     }
+    let measure = match metric {
+        Metric::Auto if front_gauge(&scenes[0]).is_some() => Measure::Front,
+        Metric::Auto | Metric::Hydrostatic => Measure::Hydrostatic,
+        Metric::Front if front_gauge(&scenes[0]).is_some() => Measure::Front,
+        Metric::Front => {
+            return Err(StudyError::Input {
+                option: "--error",
+                message: format!(
+                    "front: {} has no [[gauge]] of type \"front\" with a front_table reference",
+                    path.display()
+                ),
+            });
+        }
+        Metric::Pressure(gauge) => {
+            let labelled: Vec<(String, &Scene)> = combos.iter().map(|o| label(o).join(" ")).zip(&scenes).collect();
+            Measure::Pressure(pressure::targets(&scenes[0], gauge.as_deref(), window, &labelled)?)
+        }
+    };
     std::fs::create_dir_all(out)
         .map_err(|source| crate::output::OutputError::Io { path: out.to_path_buf(), source })?;
-    on_ranks(cfg.ranks, &StudyJob { path, axes: &axes, combos: &combos, scenes: &scenes, metric, out, cfg })
+    let metric = measure.name(metric);
+    on_ranks(
+        cfg.ranks,
+        &StudyJob { path, axes: &axes, combos: &combos, scenes: &scenes, measure: &measure, metric: &metric, out, cfg },
+    )
+}
+
+/// `key=value` of every override.
+fn label(overrides: &[(String, String)]) -> Vec<String> {
+    overrides.iter().map(|(a, b)| format!("{a}={b}")).collect()
 }
 
 /// How a study runs: ranks, threads, progress lines.
@@ -278,7 +361,8 @@ struct StudyJob<'a> {
     axes: &'a [(String, Vec<String>)],
     combos: &'a [Vec<(String, String)>],
     scenes: &'a [Scene],
-    metric: Metric,
+    measure: &'a Measure,
+    metric: &'a str,
     out: &'a Path,
     cfg: &'a StudyConfig,
 }
@@ -292,13 +376,14 @@ impl RankJob for StudyJob<'_> {
         let run_cfg = RunConfig { threads: self.cfg.threads, ..RunConfig::default() };
         let mut outcomes = Vec::new();
         for (k, (scene, overrides)) in self.scenes.iter().zip(self.combos).enumerate() {
-            let label: Vec<String> = overrides.iter().map(|(a, b)| format!("{a}={b}")).collect();
             if root && self.cfg.progress {
-                eprintln!("[{}/{}] {} ...", k + 1, self.scenes.len(), label.join(" "));
+                eprintln!("[{}/{}] {} ...", k + 1, self.scenes.len(), label(overrides).join(" "));
             }
+            let v = Variant { scene, overrides, measure: self.measure, metric: self.metric };
+            let gauge_dir = self.out.join(format!("variant-{}", k + 1));
             let o = match scene.simulation.dimension {
-                2 => run_variant::<C, 2>(comm, scene, overrides, self.metric, &run_cfg)?,
-                _ => run_variant::<C, 3>(comm, scene, overrides, self.metric, &run_cfg)?,
+                2 => run_variant::<C, 2>(comm, &v, &gauge_dir, &run_cfg)?,
+                _ => run_variant::<C, 3>(comm, &v, &gauge_dir, &run_cfg)?,
             };
             let Some(o) = o else { continue };
             if self.cfg.progress {
@@ -313,12 +398,12 @@ impl RankJob for StudyJob<'_> {
                 );
             }
             outcomes.push(o);
-            write_csv(&self.out.join("study.csv"), self.axes, &outcomes)?;
+            write_csv(&self.out.join("study.csv"), self.axes, &self.measure.pressure_gauges(), &outcomes)?;
         }
         if !root {
             return Ok(None);
         }
-        write_pareto(&self.out.join("pareto.png"), self.path, self.axes, &outcomes)?;
+        write_pareto(&self.out.join("pareto.png"), self.path, self.axes, self.measure, &outcomes)?;
         Ok(Some(outcomes))
     }
 }
@@ -358,14 +443,23 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for FrontSampler {
     }
 }
 
-/// One variant on this rank of `comm` (collective); rank 0 gets its outcome.
+/// A variant of the scene and how it is measured.
+struct Variant<'a> {
+    scene: &'a Scene,
+    overrides: &'a [(String, String)],
+    measure: &'a Measure,
+    metric: &'a str,
+}
+
+/// One variant on this rank of `comm` (collective); rank 0 gets its outcome, and with the
+/// pressure measure writes the gauges' series and plots into `gauge_dir`.
 fn run_variant<C: Comm + ?Sized, const D: usize>(
     comm: &mut C,
-    scene: &Scene,
-    overrides: &[(String, String)],
-    metric: Metric,
+    v: &Variant<'_>,
+    gauge_dir: &Path,
     cfg: &RunConfig,
 ) -> Result<Option<Outcome>, StudyError> {
+    let (scene, overrides) = (v.scene, v.overrides);
     let mut run = Run::<C, D>::new(comm, scene, cfg)?;
     let ranks = run.ranks();
     let counts = run.counts;
@@ -373,12 +467,17 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
     let end = scene.simulation.end_time_s;
     let front_def = front_gauge(scene);
     let mut front = FrontSampler { max_height: front_def.and_then(|g| g.max_height_m), series: Vec::new() };
+    let sampled = match v.measure {
+        Measure::Pressure(targets) => pressure::sampled_scene(scene, targets),
+        _ => Scene { gauges: Vec::new(), ..scene.clone() },
+    };
+    let mut gauges = GaugeSampler::in_memory(&sampled, Gauges::new(&sampled, &run.domain));
     let started = Instant::now();
     let stop = Stop { end_time: end, max_steps: None };
-    let result = if metric == Metric::Front {
-        run.advance_until(stop, &mut [&mut front])
-    } else {
-        run.advance_until(stop, &mut [])
+    let result = match v.measure {
+        Measure::Front => run.advance_until(stop, &mut [&mut front]),
+        Measure::Pressure(_) => run.advance_until(stop, &mut [&mut gauges]),
+        Measure::Hydrostatic => run.advance_until(stop, &mut []),
     };
     let wall_s = started.elapsed().as_secs_f64();
     let failure = match result {
@@ -395,9 +494,23 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
     let mut error = f64::NAN;
     let mut secondary = f64::NAN;
     let mut lead = f64::NAN;
+    let mut pressure_figures = Vec::new();
+    if let Measure::Pressure(targets) = v.measure {
+        let gauges = &gauges.gauges;
+        std::fs::create_dir_all(gauge_dir)
+            .map_err(|source| crate::output::OutputError::Io { path: gauge_dir.to_path_buf(), source })?;
+        gauges.write_csv(gauge_dir)?;
+        gauges.write_plots(gauge_dir)?;
+        let figures = if failure.is_empty() { pressure::figures(targets, gauges) } else { vec![None; targets.len()] };
+        pressure_figures = targets.iter().map(|t| t.name.clone()).zip(figures).collect();
+    }
     if failure.is_empty() {
-        match metric {
-            Metric::Front => {
+        match v.measure {
+            Measure::Pressure(_) => {
+                let figures: Vec<_> = pressure_figures.iter().map(|(_, f)| *f).collect();
+                (error, secondary, lead) = pressure::summary(&figures);
+            }
+            Measure::Front => {
                 let g = front_def.expect("checked by study");
                 let r = g.reference.as_ref().expect("checked by front_gauge");
                 let data = reference::read_front_table(&scene.resolve(&r.file), &r.series)?;
@@ -407,7 +520,7 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
                 let f = front_error(&sim, &data);
                 (error, secondary, lead) = (f.shifted, f.raw, f.lead);
             }
-            _ => {
+            Measure::Hydrostatic => {
                 let h = setup::fluid_height(scene) + lowest_fluid(scene);
                 let rho0 = scene.fluid.density_kg_m3;
                 let g = scene.fluid.gravity_m_s2;
@@ -430,10 +543,11 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
         wall_s,
         us_per_particle_step: wall_s * 1e6 / (steps_f * particles as f64),
         bytes_per_particle: bytes[0] / particles as f64,
-        metric: if metric == Metric::Front { "front" } else { "hydrostatic" },
+        metric: v.metric.to_string(),
         error,
         secondary,
         lead,
+        pressure: pressure_figures,
         isph_iterations_per_step: solver.solve_iterations() as f64 / steps_f,
         failure,
     }))
@@ -519,22 +633,32 @@ pub fn front_error(sim: &[(f64, f64)], reference: &[(f64, f64)]) -> FrontError {
     FrontError { raw, shifted, lead, speed_ratio }
 }
 
-fn write_csv(path: &Path, axes: &[(String, Vec<String>)], outcomes: &[Outcome]) -> Result<(), StudyError> {
+/// study.csv: the axes' values, the common columns, each pressure gauge's figures
+/// (`gauges`), the failure.
+fn write_csv(
+    path: &Path,
+    axes: &[(String, Vec<String>)],
+    gauges: &[String],
+    outcomes: &[Outcome],
+) -> Result<(), StudyError> {
     let mut s = String::new();
     for (name, _) in axes {
         let _ = write!(s, "{name},");
     }
     s.push_str(
         "solver,dx_m,particles,fluid,ranks,steps,mean_dt_s,wall_s,us_per_particle_step,bytes_per_particle,metric,error,\
-         secondary,lead,isph_iterations_per_step,failure\n",
+         secondary,lead,isph_iterations_per_step,",
     );
+    s.push_str(&pressure::header(gauges));
+    s.push_str("failure\n");
     for o in outcomes {
         for (_, v) in &o.overrides {
             let _ = write!(s, "{v},");
         }
+        let figures: Vec<_> = o.pressure.iter().map(|(_, f)| *f).collect();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},\"{}\"",
+            "{},{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},{}\"{}\"",
             o.solver,
             o.dx,
             o.particles,
@@ -550,6 +674,7 @@ fn write_csv(path: &Path, axes: &[(String, Vec<String>)], outcomes: &[Outcome]) 
             o.secondary,
             o.lead,
             o.isph_iterations_per_step,
+            pressure::cells(&figures),
             o.failure.replace('"', "'")
         );
     }
@@ -562,6 +687,7 @@ fn write_pareto(
     path: &Path,
     scene: &Path,
     axes: &[(String, Vec<String>)],
+    measure: &Measure,
     outcomes: &[Outcome],
 ) -> Result<(), StudyError> {
     let curve_keys: Vec<&str> = axes.iter().map(|(n, _)| n.as_str()).filter(|n| *n != "dx").collect();
@@ -579,9 +705,17 @@ fn write_pareto(
             None => curves.push((label, vec![(o.wall_s, o.error)])),
         }
     }
-    let what = match outcomes.first().map(|o| o.metric) {
-        Some("front") => "front error: mean |ΔZ| against the reference, lead removed",
-        _ => "pressure error: relative L2 against ρ0 g (H − z)",
+    let what = match measure {
+        Measure::Front => "front error: mean |ΔZ| against the reference, lead removed".to_string(),
+        Measure::Hydrostatic => "pressure error: relative L2 against ρ0 g (H − z)".to_string(),
+        Measure::Pressure(targets) => {
+            let names: Vec<&str> = targets.iter().map(|t| t.name.as_str()).collect();
+            let unit = targets.first().map_or("", |t| t.unit.as_str());
+            match names[..] {
+                [one] => format!("{one}: RMS of {unit} against the reference"),
+                _ => format!("largest RMS of {unit} against the reference ({})", names.join(", ")),
+            }
+        }
     };
     let name = scene.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let mut fig = Figure::new(format!("{name}: error against run time"), "wall time of the run [s]", what).log_log();
