@@ -86,7 +86,7 @@ enum Command {
         error: String,
         /// Pressure errors over this time window, in the reference's time units (default:
         /// the reference's span, cut to the simulated time).
-        #[arg(long, value_delimiter = ',', value_name = "T0,T1", allow_negative_numbers = true)]
+        #[arg(long, value_delimiter = ',', value_name = "T0,T1", allow_hyphen_values = true)]
         window: Option<Vec<f64>>,
         /// Output folder (default: out/<scene name>-study).
         #[arg(long)]

@@ -1,6 +1,6 @@
 //! `eisph study` as a user runs it: a grid of variants of a shipped case, each measured
-//! against the case's reference, written to study.csv and pareto.png; bad `--vary` input
-//! exits with 2 before anything runs.
+//! against the case's reference, written to study.csv and pareto.png; bad `--vary`,
+//! `--error` or `--window` input exits with 2 before anything runs.
 
 mod common;
 
@@ -13,9 +13,16 @@ fn eisph(args: &[&str]) -> std::process::Output {
 /// Runs `eisph study CASE --vary VARY` into a fresh folder named after `tag`; returns the
 /// folder (removed by the caller) after checking the command succeeded.
 fn study(case: &str, vary: &str, tag: &str) -> std::path::PathBuf {
+    study_with(case, vary, &[], tag)
+}
+
+/// [`study`] with more options (`--error`, `--window`).
+fn study_with(case: &str, vary: &str, options: &[&str], tag: &str) -> std::path::PathBuf {
     let out = std::env::temp_dir().join(format!("eisph-study-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let o = eisph(&["study", case, "--vary", vary, "--out", out.to_str().expect("utf-8"), "--quiet"]);
+    let mut args = vec!["study", case, "--vary", vary, "--out", out.to_str().expect("utf-8"), "--quiet"];
+    args.extend(options);
+    let o = eisph(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     println!("{}", String::from_utf8_lossy(&o.stdout));
     out
@@ -105,4 +112,96 @@ fn reference_solvers_follow_martin_moyce() {
     let isph = rows.iter().find(|r| r["pressure"] == "isph").expect("isph row");
     assert!(number(isph, "isph_iterations_per_step") >= 1.0, "ISPH iterated");
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// Impact pressure on the far wall of the Marrone dam break at H/dx = 20, run to
+/// t √(g/H) = 3.03 (past the first impact at 2.4): every sensor against De Courcy's series,
+/// then P2 alone over a window. Checks the columns, that the figures are finite and in
+/// range, that the reference's first peaks are De Courcy's (P1 2.53 at 2.43 as a 0.05 moving
+/// average, the raw maximum being 2.59 at 2.416) and the error is the largest RMS.
+/// Measured at dx = 0.03: RMS 1.23 (P1), 0.80, 0.78, 0.05 (P4, still dry but for its slow
+/// rise); the first impact peaks at 2.51 for P1–P3, late by 0.08 on P1.
+#[test]
+fn pressure_study_measures_every_sensor_against_de_courcy() {
+    let case = "cases/dam_break_2d_marrone.toml";
+    let out = study_with(case, "dx=0.03,end_time=0.75", &["--error", "pressure"], "pressure");
+    let rows = read_csv(&out.join("study.csv"));
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    assert_eq!((r["metric"].as_str(), r["failure"].as_str()), ("pressure", "\"\""));
+    let end = 0.75 * (9.81f64 / 0.6).sqrt();
+    let mut largest = 0.0f64;
+    for (gauge, start) in [("P1", 2.36), ("P2", 2.36), ("P3", 2.388637359427487), ("P4", 2.4651329069933716)] {
+        let x = |c: &str| number(r, &format!("{gauge}_{c}"));
+        for c in ["rms", "peak", "ref_peak", "peak_time", "ref_peak_time", "correlation", "t0", "t1"] {
+            assert!(x(c).is_finite(), "{gauge}_{c} = {}", x(c));
+        }
+        assert!(x("rms") > 0.0 && x("rms") < 3.0, "{gauge}: RMS {}", x("rms"));
+        assert!(x("correlation").abs() <= 1.0, "{gauge}: correlation {}", x("correlation"));
+        assert!((x("t0") - start).abs() < 1e-5, "{gauge}: the window starts with the reference, {}", x("t0"));
+        assert!(x("t1") <= end && x("t1") > end - 0.02, "{gauge}: the window ends with the run, {}", x("t1"));
+        for t in ["peak_time", "ref_peak_time"] {
+            assert!((x("t0")..=x("t1")).contains(&x(t)), "{gauge}: {t} {} outside the window", x(t));
+        }
+        assert!(x("peak") >= 0.0 && x("peak") < 10.0, "{gauge}: peak {}", x("peak"));
+        largest = largest.max(x("rms"));
+    }
+    assert!((number(r, "P1_ref_peak") - 2.53).abs() < 0.01 && (number(r, "P1_ref_peak_time") - 2.43).abs() < 0.01);
+    assert!(number(r, "P1_peak") > 1.0, "the water reached P1: {}", number(r, "P1_peak"));
+    assert!((number(r, "error") - largest).abs() <= 1e-6 * largest, "the error is the largest RMS");
+    assert!(std::fs::metadata(out.join("pareto.png")).expect("pareto.png").len() > 10_000);
+    let gauges = std::fs::read_to_string(out.join("variant-1/gauges.csv")).expect("the variant's gauges");
+    assert!(gauges.starts_with("time_s,P1_Pa,P2_Pa,P3_Pa,P4_Pa\n"), "{}", &gauges[..60.min(gauges.len())]);
+    assert!(out.join("variant-1/plots/P1.png").exists());
+    std::fs::remove_dir_all(&out).ok();
+
+    let out =
+        study_with(case, "dx=0.03,end_time=0.75", &["--error", "pressure:P2", "--window", "2.4,2.9"], "pressure-p2");
+    let rows = read_csv(&out.join("study.csv"));
+    let r = &rows[0];
+    assert_eq!(r["metric"], "pressure:P2");
+    assert!(!r.contains_key("P1_rms"), "only P2 is measured");
+    assert_eq!((number(r, "P2_t0"), number(r, "P2_t1")), (2.4, 2.9));
+    assert_eq!(number(r, "error"), number(r, "P2_rms"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn bad_pressure_error_or_window_exits_2_before_running() {
+    let out = std::env::temp_dir().join(format!("eisph-study-bad-pressure-{}", std::process::id()));
+    let out_arg = out.to_str().expect("utf-8");
+    let marrone = "cases/dam_break_2d_marrone.toml";
+    for (case, options, needles) in [
+        (marrone, &["--error", "pressure:P9"][..], &["--error", "no gauge \"P9\"", "P1, P2, P3, P4"][..]),
+        (marrone, &["--error", "pressure:front"], &["--error", "\"front\" is a front gauge, not a pressure gauge"]),
+        (
+            "cases/hydrostatic_2d.toml",
+            &["--error", "pressure:p_bottom_centre"],
+            &["\"p_bottom_centre\" has no reference"],
+        ),
+        ("cases/hydrostatic_2d.toml", &["--error", "pressure"], &["--error", "no pressure gauge with a reference"]),
+        (marrone, &["--error", "pressure", "--window", "2.0,3.0"], &["--window", "outside gauge \"P1\"", "2.36"]),
+        (marrone, &["--error", "pressure:P4", "--window", "2.4,3.0"], &["--window", "\"P4\"", "2.465"]),
+        (marrone, &["--error", "pressure:P1", "--window", "2.9,2.5"], &["--window", "T0 < T1"]),
+        (marrone, &["--error", "pressure:P1", "--window", "2.5"], &["--window", "T0,T1"]),
+        (marrone, &["--error", "front", "--window", "2.5,2.9"], &["--window", "--error pressure only"]),
+        (marrone, &["--error", "pressure:"], &["--error", "gauge name"]),
+    ] {
+        let mut args = vec!["study", case, "--vary", "dx=0.03,end_time=0.75", "--out", out_arg];
+        args.extend(options);
+        let o = eisph(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{options:?}: {err}");
+        for needle in needles {
+            assert!(err.contains(needle), "{options:?}: want {needle:?} in {err}");
+        }
+        assert!(!out.exists(), "{options:?}: nothing may be written");
+    }
+    // a variant that ends before the reference starts has nothing to compare
+    let o =
+        eisph(&["study", marrone, "--vary", "dx=0.03,end_time=0.75,0.5", "--error", "pressure:P1", "--out", out_arg]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--window") && err.contains("end_time=0.5") && err.contains("\"P1\""), "{err}");
+    assert!(!out.exists(), "nothing may be written");
 }

@@ -36,7 +36,14 @@ pub(super) fn targets(
     variants: &[(String, &Scene)],
 ) -> Result<Vec<Target>, StudyError> {
     let with_reference = |g: &&Gauge| g.kind == GaugeKind::Pressure && g.reference.is_some();
-    let names = || scene.gauges.iter().filter(with_reference).map(|g| g.name.as_str()).collect::<Vec<_>>().join(", ");
+    let names = || {
+        let names: Vec<&str> = scene.gauges.iter().filter(with_reference).map(|g| g.name.as_str()).collect();
+        if names.is_empty() {
+            "the scene has no pressure gauge with a reference".to_string()
+        } else {
+            format!("pressure gauges with a reference: {}", names.join(", "))
+        }
+    };
     let chosen: Vec<&Gauge> = match gauge {
         None => {
             let all: Vec<&Gauge> = scene.gauges.iter().filter(with_reference).collect();
@@ -48,13 +55,7 @@ pub(super) fn targets(
         }
         Some(name) => {
             let Some(g) = scene.gauges.iter().find(|g| g.name == name) else {
-                return Err(bad(
-                    "--error",
-                    format!(
-                        "pressure:{name}: the scene has no gauge {name:?} (pressure gauges with a reference: {})",
-                        names()
-                    ),
-                ));
+                return Err(bad("--error", format!("pressure:{name}: the scene has no gauge {name:?} ({})", names())));
             };
             if g.kind != GaugeKind::Pressure {
                 return Err(bad(
@@ -65,7 +66,7 @@ pub(super) fn targets(
             if g.reference.is_none() {
                 return Err(bad(
                     "--error",
-                    format!("pressure:{name}: gauge {name:?} has no reference to compare with (with one: {})", names()),
+                    format!("pressure:{name}: gauge {name:?} has no reference to compare with ({})", names()),
                 ));
             }
             vec![g]
