@@ -86,8 +86,8 @@ pub(super) fn write_pareto(
             let names: Vec<&str> = targets.iter().map(|t| t.name.as_str()).collect();
             let unit = targets.first().map_or("", |t| t.unit.as_str());
             match names[..] {
-                [one] => format!("{one}: RMS of {unit} against the reference"),
-                _ => format!("largest RMS of {unit} against the reference ({})", names.join(", ")),
+                [one] => format!("{one}: RMS against the reference [{unit}]"),
+                _ => format!("max RMS over {} [{unit}]", names.join(", ")),
             }
         }
     };
