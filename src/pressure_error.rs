@@ -90,10 +90,10 @@ impl PressureError {
     /// The figures that exceed `tol`, each as a sentence; empty when all are within.
     pub fn failures(&self, tol: &Tolerance) -> Vec<String> {
         let mut out = Vec::new();
-        if !(self.rms <= tol.rms) {
+        if !within(self.rms, tol.rms) {
             out.push(format!("RMS {:.4} > {}", self.rms, tol.rms));
         }
-        if !(self.peak_relative_error().abs() <= tol.peak_relative) {
+        if !within(self.peak_relative_error().abs(), tol.peak_relative) {
             out.push(format!(
                 "first peak {:.4} at {:.4} against {:.4}: {:+.1} %, beyond ±{} %",
                 self.peak.value,
@@ -103,7 +103,7 @@ impl PressureError {
                 100.0 * tol.peak_relative
             ));
         }
-        if !(self.peak_delay().abs() <= tol.peak_time) {
+        if !within(self.peak_delay().abs(), tol.peak_time) {
             out.push(format!(
                 "first peak at {:.4} against {:.4}: {:+.4}, beyond ±{}",
                 self.peak.time,
@@ -114,6 +114,11 @@ impl PressureError {
         }
         out
     }
+}
+
+/// `x ≤ bound`, false for NaN.
+fn within(x: f64, bound: f64) -> bool {
+    x.partial_cmp(&bound).is_some_and(|o| o != std::cmp::Ordering::Greater)
 }
 
 /// Bounds on a [`PressureError`], in the units of the series.
@@ -146,7 +151,7 @@ pub fn pressure_error(
     let (r0, r1) = span(&reference)?;
     let lo = window.0.max(s0).max(r0);
     let hi = window.1.min(s1).min(r1);
-    if !(hi > lo) {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let quadrature = gauss_points(&sim, &reference, lo, hi);
@@ -265,6 +270,8 @@ mod tests {
     use crate::reference::read_csv_columns;
     use std::path::Path;
 
+    type Series = Vec<(f64, f64)>;
+
     /// De Courcy et al. 2024, sensor `name`: p/(ρ g H) against t √(g/H).
     fn de_courcy(name: &str) -> Vec<(f64, f64)> {
         let path =
@@ -300,7 +307,7 @@ mod tests {
     /// one ([`noisy`], the spike just before the impact, where a sensor first gets wet), a
     /// constant at the reference's mean, the reference 0.3 late (these three at the gauge
     /// interval), and the reference × 1.3 at the reference's own times.
-    fn cases(name: &str) -> (Vec<(f64, f64)>, [(&'static str, Vec<(f64, f64)>); 4]) {
+    fn cases(name: &str) -> (Series, [(&'static str, Series); 4]) {
         let r = de_courcy(name);
         let (t0, t1) = (r[0].0, r[r.len() - 1].0);
         let at = |t: f64| value_at(&r, t.clamp(t0, t1));
