@@ -17,8 +17,7 @@
 //!   release leads it by a near-constant time that grows as resolution removes numerical
 //!   damping (ΔZ ≈ 0.1 at a/10, 0.26 at a/20, 0.30 at a/40 with EISPH): without the shift
 //!   the error grows with resolution and says nothing about cost against accuracy. The
-//!   shift (`lead`) and the unshifted mean |ΔZ| (`secondary`) are in study.csv.
-//!
+//!   shift (`lead`) and the unshifted mean |ΔZ| (`secondary`) are in study.csv;
 //! - `pressure:NAME`: the pressure gauge NAME against its reference, by
 //!   [`crate::pressure_error`] — RMS difference, first peak (value and time, of a 0.05-wide
 //!   moving average inside the first impact window) of both, and correlation — in the
@@ -35,7 +34,8 @@
 //!   RMS, `secondary` the largest peak error, `lead` the largest peak time difference.
 //!
 //! A pressure gauge that is not in the scene, is of another kind or has no reference, and
-//! a window outside a reference or after a variant's end, are errors before anything runs.
+//! a window outside a reference or after a variant's end, are input errors
+//! ([`StudyError::Input`], exit code 2) before anything runs, as a bad `--vary` is.
 //!
 //! `auto` picks `front` when the scene has a front gauge with a reference, else
 //! `hydrostatic`. Cost is the wall time of the step loop, µs per particle per step and the
