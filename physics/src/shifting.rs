@@ -25,6 +25,7 @@
 //! neighbours that the step has not exchanged already (positions, ⟨ρ⟩), so it costs no
 //! pass and no message, and every decomposition shifts every particle by the same bits.
 
+use crate::kernel::Kernel;
 use crate::particles::Kind;
 use crate::stages::Constants;
 use crate::vector::Vector;
@@ -48,11 +49,38 @@ pub struct ShiftConstants {
     pub max_step: f64,
     /// V_j = dx^D [m^D].
     pub volume: f64,
+    /// [`SURFACE_ZONE`] times ∇·r of a full rest lattice: below it a particle's support
+    /// is cut off by the free surface.
+    pub zone_spread: f64,
 }
 
+/// The share of a full neighbourhood's ∇·r below which a particle is taken to be at or
+/// next to the free surface: the surface row and the one beneath it (∇·r weights far
+/// neighbours, r² F, so it sees a cut-off support two rows down where ⟨ρ⟩, dominated by
+/// the near ones, does not; a compressed or disordered interior stays within a few %).
+pub const SURFACE_ZONE: f64 = 0.98;
+
+/// The share of a full neighbourhood's ∇·r below which a particle is in the surface row.
+pub const SURFACE_ROW: f64 = 0.85;
+
 impl ShiftConstants {
-    pub fn new(s: &Shifting, h: f64, dx: f64, dim: usize) -> Self {
-        Self { coefficient_h: s.coefficient * h, max_step: s.max_over_dx * dx, volume: dx.powi(dim as i32) }
+    pub fn new(s: &Shifting, kernel: &Kernel, dx: f64, dim: usize) -> Self {
+        let volume = dx.powi(dim as i32);
+        let reach = (kernel.support() / dx).ceil() as i64;
+        let mut spread = 0.0;
+        let side = 2 * reach + 1;
+        for k in 0..side.pow(dim as u32) {
+            let r2: f64 = (0..dim).map(|a| ((k / side.pow(a as u32)) % side - reach) as f64 * dx).map(|x| x * x).sum();
+            if r2 > 0.0 && r2 < kernel.support2() {
+                spread -= volume * kernel.f(r2.sqrt()) * r2;
+            }
+        }
+        Self {
+            coefficient_h: s.coefficient * kernel.h(),
+            max_step: s.max_over_dx * dx,
+            volume,
+            zone_spread: SURFACE_ZONE * spread,
+        }
     }
 }
 
@@ -60,19 +88,23 @@ impl ShiftConstants {
 pub(crate) struct ShiftSums<const D: usize> {
     grad_c: Vector<D>,
     grad_rho: Vector<D>,
+    /// −Σ_j F r²: ∇·r over V.
+    spread: f64,
     near_surface: bool,
 }
 
 impl<const D: usize> ShiftSums<D> {
     #[inline]
     pub(crate) fn new() -> Self {
-        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, near_surface: false }
+        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, spread: 0.0, near_surface: false }
     }
 
     /// Neighbour j at r = x_i − x_j with F(|r|), its kind and ⟨ρ_j⟩, of particle i with ⟨ρ_i⟩.
     #[inline]
     pub(crate) fn add(&mut self, c: &Constants, (r, f): (Vector<D>, f64), kind: Kind, (rho_j, rho_i): (f64, f64)) {
-        self.grad_c += r * f;
+        let r2 = r.norm2();
+        self.grad_c += r * (f * c.rho0 / rho_j);
+        self.spread -= f * r2;
         if kind.is_water() {
             self.grad_rho += r * (f * (rho_j - rho_i));
             self.near_surface |= c.free_surface(rho_j);
@@ -82,8 +114,12 @@ impl<const D: usize> ShiftSums<D> {
     /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt.
     #[inline]
     pub(crate) fn shift(self, c: &Constants, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
+        let spread = self.spread * s.volume;
+        if c.free_surface(rho) || spread < SURFACE_ROW * s.zone_spread / SURFACE_ZONE {
+            return Vector::ZERO;
+        }
         let mut g = self.grad_c * s.volume;
-        if self.near_surface || c.free_surface(rho) {
+        if self.near_surface || spread < s.zone_spread {
             let n2 = self.grad_rho.norm2();
             if n2 == 0.0 {
                 return Vector::ZERO; // alone: no surface to keep, nothing to order
@@ -126,12 +162,18 @@ mod tests {
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         };
         let c = p.constants(2);
-        let s = ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, p.h(), p.dx, 2);
+        let s = ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, &c.kernel, p.dx, 2);
         (c, s, p.dx)
     }
 
     /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
-    fn sums(c: &Constants, xi: Vector<2>, others: &[Vector<2>], rho: &dyn Fn(Vector<2>) -> f64) -> ShiftSums<2> {
+    fn sums(
+        c: &Constants,
+        sc: &ShiftConstants,
+        xi: Vector<2>,
+        others: &[Vector<2>],
+        rho: &dyn Fn(Vector<2>) -> f64,
+    ) -> ShiftSums<2> {
         let mut s = ShiftSums::new();
         for &xj in others {
             let r = xi - xj;
@@ -152,7 +194,7 @@ mod tests {
         let mut pts = lattice(dx, 6, 6);
         let xi = Vector([0.3 * dx, 0.0]); // pushed towards (dx, 0)
         pts.retain(|x| x.norm2() > 0.0);
-        let dr = sums(&c, xi, &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 1.0, 1e-3);
+        let dr = sums(&c, &s, xi, &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 1.0, 1e-3);
         assert!(dr[0] < 0.0, "moves back towards the hole it left: {dr:?}");
         assert!(dr[1].abs() < 1e-12 * dx, "symmetric across x: {dr:?}");
         assert!(dr.norm() <= s.max_step * (1.0 + 1e-12));
@@ -166,22 +208,32 @@ mod tests {
         let rho = |x: Vector<2>| c.rho0 * (1.0 - 0.05 * (x[1] / dx + 2.0).max(0.0));
         let xi = Vector([0.0, 0.0]);
         let others: Vec<_> = pts.iter().copied().filter(|x| x.norm2() > 0.0).collect();
-        let naive = sums(&c, xi, &others, &rho).grad_c * (-1.0);
+        let naive = sums(&c, &s, xi, &others, &rho).grad_c * (-1.0);
         assert!(naive[1] > 0.0, "a plain Fickian shift would lift it out");
-        let dr = sums(&c, xi, &others, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
+        let dr = sums(&c, &s, xi, &others, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
         assert!(dr[1].abs() < 1e-9 * dx, "only the tangential part: {dr:?}");
         // beside a crowded surface neighbour it still moves along the surface
         let mut crowded = others.clone();
         crowded.push(Vector([0.4 * dx, 0.0]));
-        let dr = sums(&c, xi, &crowded, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
+        let dr = sums(&c, &s, xi, &crowded, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
         assert!(dr[0] < 0.0, "away from the crowding along the surface: {dr:?}");
+    }
+
+    #[test]
+    fn stiffness_probe() {
+        let (c, s, dx) = constants();
+        let mut pts = lattice(dx, 6, 6);
+        pts.retain(|x| x.norm2() > 0.0);
+        let eps = 1e-3 * dx;
+        let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).grad_c * s.volume;
+        println!("K = {:.4} / dx^2, h/dx = {}", g[0] / eps * dx * dx, c.kernel.h() / dx);
     }
 
     #[test]
     fn a_still_particle_does_not_move() {
         let (c, s, dx) = constants();
         let pts = lattice(dx, 4, 4);
-        let dr = sums(&c, Vector([0.3 * dx, 0.0]), &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 0.0, 1e-3);
+        let dr = sums(&c, &s, Vector([0.3 * dx, 0.0]), &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 0.0, 1e-3);
         assert_eq!(dr, Vector::ZERO);
     }
 }
