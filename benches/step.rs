@@ -82,6 +82,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         alpha: 2.0e-5,
         beta: 0.8,
         sweeps: 1,
+        sweep_tolerance: None,
         pressure: eisph_physics::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
         wall_damping: 0.1,

@@ -221,8 +221,15 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     let _ = match params.pressure {
         PressureModel::Eisph => writeln!(
             r,
-            "pressure     EISPH, K = {} sweep(s), α = {:.1e}, β = {}, lattice normalisation {}, ghost free surface {}",
-            p.sweeps, p.alpha, p.beta, p.lattice_normalisation, p.ghost_surface
+            "pressure     EISPH, {}, α = {:.1e}, β = {}, lattice normalisation {}, ghost free surface {}",
+            match p.sweep_tolerance {
+                Some(t) => format!("sweeps until max|Δp|/max|p| ≤ {t:.0e}, at most K = {}", p.sweeps),
+                None => format!("K = {} sweep(s)", p.sweeps),
+            },
+            p.alpha,
+            p.beta,
+            p.lattice_normalisation,
+            p.ghost_surface
         ),
         PressureModel::Isph { tolerance, max_iterations } => writeln!(
             r,

@@ -75,7 +75,7 @@ enum Command {
         /// Scene file (TOML).
         scene: PathBuf,
         /// Keys and values to combine, e.g. `dx=0.05,0.025,pressure=eisph,isph,wcsph`
-        /// (keys: dx, h_over_dx, pressure, sweeps, alpha, beta, tolerance, dt, cfl, end_time).
+        /// (keys: dx, h_over_dx, pressure, sweeps, sweep_tolerance, alpha, beta, tolerance, dt, cfl, end_time).
         #[arg(long, required = true)]
         vary: Vec<String>,
         /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)) or front (front gauge against its reference).
@@ -287,6 +287,16 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     .map(|b| format!("{:.1} MiB", b as f64 / 1048576.0))
                     .unwrap_or_else(|| "unknown".into()),
             );
+            if let Some(s) = &summary.eisph_sweeps {
+                say!(
+                    "pressure sweeps ({}): {} in all, {:.2} per step (fewest {}, most {})",
+                    s.mode,
+                    s.total,
+                    s.mean_per_step,
+                    s.min_per_step,
+                    s.max_per_step
+                );
+            }
             if let Some(o) = summary.parallel.overlap {
                 say!("message wait hidden behind interior tasks: {:.0} %", 100.0 * o.hidden_share());
             }

@@ -16,7 +16,7 @@ use crate::output::{OutputError, SnapshotWriter, write_atomic};
 use crate::plot::{Figure, Series, write_panels};
 use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
-use eisph_physics::{Kind, Solver, StepStats};
+use eisph_physics::{Kind, Solver, StepStats, SweepPolicy};
 use eisph_ranks::Split;
 use eisph_runtime::trace::{Overlap, overlap, write_chrome_trace};
 use eisph_runtime::{Comm, Event};
@@ -122,6 +122,8 @@ pub struct Summary {
     /// ISPH: mean Krylov iterations per step and the last solve's relative residual.
     pub isph_iterations_per_step: Option<f64>,
     pub isph_last_residual: Option<f64>,
+    /// EISPH: the Jacobi sweeps of the steps (fixed K, or chosen per step by the residual).
+    pub eisph_sweeps: Option<SweepsReport>,
     pub final_gauges: Vec<(String, f64)>,
     /// Fluid through walls and outside the domain, checked after every step.
     pub containment: Containment,
@@ -132,6 +134,45 @@ pub struct Summary {
     pub parallel: Parallel,
     /// The scene as parsed, defaults filled in.
     pub options: Scene,
+}
+
+/// The pressure sweeps of an EISPH run (`summary.json` → `eisph_sweeps`): their cost.
+#[derive(Clone, Debug, Serialize)]
+pub struct SweepsReport {
+    /// `fixed` or `adaptive`.
+    pub mode: &'static str,
+    /// The cap (adaptive) or K (fixed), and the tolerance on max |Δp| / max |p|.
+    pub max: usize,
+    pub tolerance: Option<f64>,
+    pub total: u64,
+    pub mean_per_step: f64,
+    pub min_per_step: usize,
+    pub max_per_step: usize,
+    /// The last step's max |Δp| / max |p| after its last sweep.
+    pub last_residual: f64,
+}
+
+impl SweepsReport {
+    fn of<const D: usize>(solver: &Solver<D>) -> Option<Self> {
+        if solver.params().pressure != eisph_physics::PressureModel::Eisph {
+            return None;
+        }
+        let c = solver.sweep_count();
+        let (mode, max, tolerance) = match SweepPolicy::of(solver.params()) {
+            SweepPolicy::Fixed(k) => ("fixed", k, None),
+            SweepPolicy::Adaptive { tolerance, max } => ("adaptive", max, Some(tolerance)),
+        };
+        Some(Self {
+            mode,
+            max,
+            tolerance,
+            total: c.total,
+            mean_per_step: c.mean(),
+            min_per_step: c.fewest,
+            max_per_step: c.most,
+            last_residual: solver.last_stats().sweep_residual,
+        })
+    }
 }
 
 /// The boundary particles of a run (`summary.json` → `walls`).
@@ -530,6 +571,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         last_dt_s: solver.last_stats().dt,
         isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
         isph_last_residual: isph.then(|| solver.last_solve().residual),
+        eisph_sweeps: SweepsReport::of(solver),
         final_gauges: gauges.latest(),
         containment: containment.unwrap_or_default(),
         walls,

@@ -300,8 +300,13 @@ pub struct Pressure {
     pub alpha: f64,
     #[serde(default = "default_beta")]
     pub beta: f64,
+    /// eisph: K sweeps per step, or with `sweep_tolerance` the most a step may take.
     #[serde(default = "default_sweeps")]
     pub sweeps: usize,
+    /// eisph: sweep until a sweep's largest |Δp| is at most this share of the largest |p|
+    /// (up to `sweeps`; `eisph_physics::sweeps`). None: always `sweeps`.
+    #[serde(default)]
+    pub sweep_tolerance: Option<f64>,
     #[serde(default)]
     pub negative_pressure: NegativePressure,
     #[serde(default = "yes")]
@@ -373,6 +378,7 @@ impl Default for Pressure {
             alpha: default_alpha(),
             beta: default_beta(),
             sweeps: default_sweeps(),
+            sweep_tolerance: None,
             negative_pressure: NegativePressure::default(),
             lattice_normalisation: true,
             ghost_surface: true,
@@ -704,6 +710,20 @@ impl Scene {
         }
         if p.sweeps == 0 {
             return Err(invalid("pressure.sweeps", "must be at least 1"));
+        }
+        if let Some(t) = p.sweep_tolerance {
+            if p.solver != PressureSolver::Eisph {
+                return Err(invalid(
+                    "pressure.sweep_tolerance",
+                    "only solver = \"eisph\" sweeps (isph stops at pressure.tolerance)",
+                ));
+            }
+            if !(t > 0.0 && t < 1.0) {
+                return Err(invalid(
+                    "pressure.sweep_tolerance",
+                    format!("{t} is outside 0 … 1 (a sweep's largest |Δp| over the largest |p|)"),
+                ));
+            }
         }
         if !(p.tolerance > 0.0 && p.tolerance < 1.0) {
             return Err(invalid(
@@ -1271,6 +1291,26 @@ max_m = [0.4, 0.3]
             "{MINIMAL}\n[[gauge]]\ntype = \"pressure\"\nname = \"P\"\nposition_m = [0.0, 0.1]\nsensor_diameter_m = 0.01\nnormal = [1.0, 0.0]\n"
         );
         assert!(parse(&ok).is_ok());
+    }
+
+    #[test]
+    fn sweep_tolerance_is_a_share_below_one_and_for_eisph_only() {
+        let with = |keys: &str| parse(&format!("{MINIMAL}\n[pressure]\n{keys}\n"));
+        let s = with("sweeps = 16\nsweep_tolerance = 1e-3").unwrap();
+        assert_eq!((s.pressure.sweeps, s.pressure.sweep_tolerance), (16, Some(1e-3)));
+        assert_eq!(with("sweeps = 4").unwrap().pressure.sweep_tolerance, None);
+        for (keys, says) in [
+            ("sweep_tolerance = 0.0", "outside 0 … 1"),
+            ("sweep_tolerance = -1e-3", "outside 0 … 1"),
+            ("sweep_tolerance = 1.5", "outside 0 … 1"),
+            ("sweep_tolerance = nan", "outside 0 … 1"),
+            ("solver = \"isph\"\nsweep_tolerance = 1e-3", "only solver = \"eisph\""),
+        ] {
+            let e = with(keys).unwrap_err();
+            assert_eq!(e.key, "pressure.sweep_tolerance", "{keys}: {e}");
+            assert!(e.message.contains(says), "{keys}: {e}");
+            assert!(e.line > 25, "located in [pressure]: {e}");
+        }
     }
 
     #[test]

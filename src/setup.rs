@@ -45,6 +45,7 @@ pub fn params(scene: &Scene) -> Params {
         alpha: p.alpha,
         beta: p.beta,
         sweeps: p.sweeps,
+        sweep_tolerance: p.sweep_tolerance,
         pressure: match p.solver {
             PressureSolver::Eisph => PressureModel::Eisph,
             PressureSolver::Isph => PressureModel::Isph { tolerance: p.tolerance, max_iterations: p.max_iterations },

@@ -101,11 +101,12 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 10] = [
+const KEYS: [Key; 11] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "pressure", table: "pressure", field: "solver", kind: ValueKind::Text },
     Key { name: "sweeps", table: "pressure", field: "sweeps", kind: ValueKind::Int },
+    Key { name: "sweep_tolerance", table: "pressure", field: "sweep_tolerance", kind: ValueKind::Float },
     Key { name: "alpha", table: "pressure", field: "alpha", kind: ValueKind::Float },
     Key { name: "beta", table: "pressure", field: "beta", kind: ValueKind::Float },
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },

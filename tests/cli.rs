@@ -53,6 +53,7 @@ fn bad_input_is_located_and_exits_2() {
     let cases = [
         (good.replace("dx_m = 0.00365", "dx_m = 0.00365\ndx_typo = 1"), "dx_typo", 12),
         (good.replace("cfl = 0.05", "cfl = -0.05"), "time_step.cfl", 32),
+        (good.replace("sweeps = 2 ", "sweep_tolerance = 2.0\nsweeps = 2 "), "pressure.sweep_tolerance", 28),
         (good.replace("type = \"tank\"", "type = \"bucket\""), "bucket", 40),
         // appended after the case's last line and a blank one
         (format!("{good}\n[parallel]\nbalance = \"fastest\"\n"), "fastest", good.lines().count() + 3),

@@ -23,7 +23,8 @@ pub enum TimeStepPolicy {
 /// How the pressure is found each step.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum PressureModel {
-    /// `Params::sweeps` explicit Jacobi sweeps of the stabilised Poisson equation ([O17]).
+    /// Explicit Jacobi sweeps of the stabilised Poisson equation ([O17]), as many as
+    /// [`crate::sweeps::SweepPolicy`] says.
     Eisph,
     /// The same equation solved to a relative residual by BiCGStab ([A12]).
     Isph { tolerance: f64, max_iterations: usize },
@@ -53,8 +54,12 @@ pub struct Params {
     pub alpha: f64,
     /// Free-surface threshold β on ⟨ρ⟩/ρ0.
     pub beta: f64,
-    /// Explicit pressure sweeps per step (K).
+    /// Explicit pressure sweeps per step (K), or their cap under `sweep_tolerance`.
     pub sweeps: usize,
+    /// EISPH: sweep until a sweep's max |Δp| over max |p| is at most this
+    /// ([`crate::sweeps`]); none: always `sweeps`.
+    #[serde(default)]
+    pub sweep_tolerance: Option<f64>,
     pub pressure: PressureModel,
     pub wall_pressure: WallPressure,
     /// θ of extrapolated walls ([`stages::mirror_acceleration`]).

@@ -1,7 +1,7 @@
 //! One subdomain's time stepping: the step is the list of stages of DESIGN §3.
 //!
 //! ```text
-//! neighbours → density + predict → source term + first sweep → K − 1 sweeps → correct
+//! neighbours → density + predict → source term + first sweep → more sweeps → correct
 //! ```
 //!
 //! Each stage runs as a task graph of the runtime ([`eisph_runtime::stage`]): its border
@@ -20,6 +20,7 @@ use crate::particles::{Kind, Particles};
 use crate::piston::MovingWalls;
 use crate::stages::{self, Constants};
 use crate::subdomain::Subdomain;
+use crate::sweeps::{self, SweepCount, SweepPolicy};
 use crate::vector::Vector;
 use eisph_runtime::stage::{HaloFill, Recorder, Stage};
 use rayon::ThreadPool;
@@ -47,6 +48,10 @@ pub struct StepStats {
     /// The largest pressure change of any particle in the step's last Jacobi sweep [Pa]
     /// (EISPH: how far the sweeps are from converged; ISPH: its first sweep; WCSPH: 0).
     pub sweep_change: f64,
+    /// EISPH: the Jacobi sweeps the step took, and the last one's max |Δp| over max |p|
+    /// ([`crate::sweeps`]); 0 for the other models.
+    pub sweeps: usize,
+    pub sweep_residual: f64,
     /// Particles the open boundaries made, let in, dropped and removed in the step (all
     /// subdomains; [`crate::inflow`]).
     pub inflow: InflowTally,
@@ -131,6 +136,8 @@ pub struct Solver<const D: usize> {
     pub(crate) wcsph_ready: bool,
     /// max |Δp| of the owned particles in the last Jacobi sweep [Pa].
     pub(crate) sweep_change: f64,
+    /// EISPH: the sweeps of the steps so far.
+    pub(crate) sweep_count: SweepCount,
     /// Inlets and sinks, stepped between the correction and the neighbour search.
     pub(crate) inflow: Inflow<D>,
     /// What the open boundaries did on this subdomain in the last step.
@@ -183,6 +190,7 @@ impl<const D: usize> Solver<D> {
             solve_iterations: 0,
             wcsph_ready: false,
             sweep_change: 0.0,
+            sweep_count: SweepCount::default(),
             inflow: Inflow::default(),
             last_inflow: InflowTally::default(),
             moving: Vec::new(),
@@ -264,6 +272,11 @@ impl<const D: usize> Solver<D> {
         self.solve_iterations
     }
 
+    /// EISPH: the Jacobi sweeps of the steps so far ([`crate::sweeps`]).
+    pub fn sweep_count(&self) -> SweepCount {
+        self.sweep_count
+    }
+
     /// How the last ISPH solve went (zero otherwise).
     pub fn last_solve(&self) -> SolveReport {
         self.last_solve
@@ -304,7 +317,8 @@ impl<const D: usize> Solver<D> {
     }
 
     /// Advances one time step, talking to the other subdomains through `ex`:
-    /// density + predict → source term + first sweep → K − 1 sweeps → correct →
+    /// density + predict → source term + first sweep → more sweeps ([`crate::sweeps`]:
+    /// K − 1, or until the residual is small) → correct →
     /// neighbours. The neighbour search belongs to the next step; doing it at the end
     /// leaves the cells of the new positions ready for probes.
     pub fn step_with(&mut self, ex: &mut dyn Exchange<D>) -> Result<StepStats, SolverError> {
@@ -315,9 +329,16 @@ impl<const D: usize> Solver<D> {
                 self.density_predict(ex, g, dt)?;
                 self.prescribe_wall_velocity(dt);
                 self.source_sweep(ex, g, dt)?;
-                for _ in 1..self.params.sweeps.max(1) {
+                let (policy, mut done) = (SweepPolicy::of(&self.params), 1);
+                let n = self.sub.n_owned();
+                while policy
+                    .another(done, || sweeps::global_residual(ex, self.sweep_change, &self.sub.particles.p[..n]))
+                    .map_err(|e| self.exchange_error(e))?
+                {
                     self.pressure_sweep(ex, g, dt)?;
+                    done += 1;
                 }
+                self.sweep_count.add(done);
                 self.correct_step(dt)?
             }
             PressureModel::Isph { tolerance, max_iterations } => {
@@ -333,12 +354,18 @@ impl<const D: usize> Solver<D> {
             }
         };
         stats.sweep_change = if self.params.wcsph().is_some() { 0.0 } else { self.sweep_change };
+        let eisph = self.params.pressure == PressureModel::Eisph;
         // every subdomain learns whether any went non-finite, so all fail the same step
         let failed = f64::from(u8::from(unstable.is_some()));
-        let mut extremes = [stats.max_speed, stats.max_accel, stats.sweep_change, failed];
+        let largest_p = if eisph { sweeps::largest(&self.sub.particles.p[..self.sub.n_owned()]) } else { 0.0 };
+        let mut extremes = [stats.max_speed, stats.max_accel, stats.sweep_change, largest_p, failed];
         ex.max(&mut extremes).map_err(|e| self.exchange_error(e))?;
         [stats.max_speed, stats.max_accel, stats.sweep_change] = [extremes[0], extremes[1], extremes[2]];
-        if extremes[3] > 0.0 {
+        if eisph {
+            stats.sweeps = self.sweep_count.last;
+            stats.sweep_residual = sweeps::relative_residual(stats.sweep_change, extremes[3]);
+        }
+        if extremes[4] > 0.0 {
             return Err(unstable.unwrap_or(SolverError::UnstableElsewhere { step: self.steps }));
         }
         self.move_walls(dt);

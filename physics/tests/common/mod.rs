@@ -29,6 +29,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         alpha: 0.0,
         beta: 0.97,
         sweeps: 1,
+        sweep_tolerance: None,
         pressure: eisph_physics::PressureModel::Eisph,
         wall_pressure: eisph_physics::WallPressure::Extrapolated,
         wall_damping: 0.1,
