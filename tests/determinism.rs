@@ -1,7 +1,7 @@
 //! The determinism contract (DESIGN §4): after 200 steps, positions, velocities and
 //! pressures are bitwise identical for 1 rank × 1 thread, 1 × 2, and 2, 3 and 4 in-process
-//! ranks (2-D: up to 4 columns; 3-D: 2 × 2 and a 3 × 1 split). Compared sorted by global id,
-//! from the final snapshot each run writes. The MPI runs of the same contract are in
+//! ranks (2-D: up to 4 columns; 3-D: 2 × 2 and a 3 × 1 split), with fixed and with adaptive
+//! sweeps. Compared sorted by global id, from the final snapshot each run writes. The MPI runs of the same contract are in
 //! tests/mpi.rs.
 
 mod common;
@@ -109,6 +109,32 @@ fn reference_solvers_are_bitwise_identical_for_any_ranks_and_threads() {
         );
         contract(&format!("2d-{solver}"), scene, &[(1, None, 2), (3, None, 1)]);
     }
+}
+
+/// Sweeps chosen per step by the residual (`sweep_tolerance`) keep the contract: ε is reduced
+/// with `max` before the step decides, so every decomposition sweeps alike. a/20, where the
+/// 200 steps take between 1 and the cap of 32 sweeps (checked, so the choice is tested).
+#[test]
+fn adaptive_sweeps_are_bitwise_identical_for_any_ranks_and_threads() {
+    let scene = common::case_with(
+        "dam_break_2d",
+        &[
+            ("simulation.dx_m", "0.0073"),
+            ("simulation.output_interval_s", "1.0"),
+            ("pressure.sweeps", "32"),
+            ("pressure.sweep_tolerance", "1e-2"),
+        ],
+    );
+    let out = std::env::temp_dir().join(format!("eisph-det-{}-sweeps", std::process::id()));
+    let opts = RunOptions { out: out.clone(), max_steps: Some(200), ranks: Some(1), ..RunOptions::default() };
+    let sweeps = run(&scene, &opts).expect("run").expect("rank 0 summary").eisph_sweeps.expect("eisph");
+    std::fs::remove_dir_all(&out).ok();
+    println!(
+        "sweeps per step: {:.2} (fewest {}, most {})",
+        sweeps.mean_per_step, sweeps.min_per_step, sweeps.max_per_step
+    );
+    assert!(sweeps.min_per_step < sweeps.max_per_step, "every step took {} sweeps", sweeps.min_per_step);
+    contract("2d-sweeps", scene, &[(1, None, 2), (3, None, 1), (4, Some(Split { columns: 4, pieces: 1 }), 1)]);
 }
 
 /// Runs whose faces move every 20 steps (by the modelled cost, and by the measured time —
