@@ -19,7 +19,8 @@
 //!   sweep carries the pressure's change over the step, small in a quiet step and large at
 //!   an impact, and reducing both by the same factor spends the sweeps on the quiet steps —
 //!   the opposite of the aim; and Jacobi reduces the smooth part of the residual by a
-//!   factor near 1 per sweep, so any fixed reduction asks for the cap almost every step.
+//!   factor near 1 per sweep (nearer the finer the particles), so a fixed reduction asks
+//!   for many sweeps in every step.
 //! - Not ρ0 g H: the solver knows no reference height (inlets, terrain, several blocks)
 //!   and impact pressures are not hydrostatic. max |p| is ρ0 g H of the deepest water in a
 //!   still tank and follows the peak when an impact raises it, so τ is a relative accuracy
@@ -31,7 +32,12 @@
 //! Stopping where p no longer changes (ε = 0) gives the bits more sweeps would give, as a
 //! sweep is a function of p alone within a step; so τ below any reachable residual with
 //! cap K is fixed K, bit for bit. The cost of adaptivity is one reduction of two numbers
-//! per sweep; fixed K adds none.
+//! per sweep; fixed K adds none. A non-finite ε stops the sweeps (the correction then
+//! names the particle that went non-finite).
+//!
+//! Measured (tests/sweeps.rs, README "Sweeps chosen per step"): on the a/10 dam break with
+//! τ = 10⁻² and cap 32 the release takes 9.9 sweeps a step, the run-out along the floor
+//! 5.1 and the strike on the far wall 7.2.
 
 use crate::error::ExchangeError;
 use crate::exchange::Exchange;
@@ -53,6 +59,15 @@ impl SweepPolicy {
         match params.sweep_tolerance {
             Some(tolerance) => SweepPolicy::Adaptive { tolerance, max: k },
             None => SweepPolicy::Fixed(k),
+        }
+    }
+
+    /// Whether a step that has swept `done` times sweeps again; `residual` gives ε of the
+    /// last sweep over all subdomains (collective: asked of every rank alike, or of none).
+    pub fn another<E>(&self, done: usize, residual: impl FnOnce() -> Result<f64, E>) -> Result<bool, E> {
+        match *self {
+            SweepPolicy::Fixed(k) => Ok(done < k),
+            SweepPolicy::Adaptive { tolerance, max } => Ok(done < max && residual()? > tolerance),
         }
     }
 }
@@ -92,17 +107,6 @@ impl SweepCount {
     }
 }
 
-impl SweepPolicy {
-    /// Whether a step that has swept `done` times sweeps again; `residual` gives ε of the
-    /// last sweep over all subdomains (collective: asked of every rank alike, or of none).
-    pub fn another<E>(&self, done: usize, residual: impl FnOnce() -> Result<f64, E>) -> Result<bool, E> {
-        match *self {
-            SweepPolicy::Fixed(k) => Ok(done < k),
-            SweepPolicy::Adaptive { tolerance, max } => Ok(done < max && residual()? > tolerance),
-        }
-    }
-}
-
 /// ε of the last sweep over all subdomains: its largest |Δp| on this one is `change`, `p`
 /// the owned particles' pressure after it (collective).
 pub fn global_residual<const D: usize>(ex: &mut dyn Exchange<D>, change: f64, p: &[f64]) -> Result<f64, ExchangeError> {
@@ -126,6 +130,31 @@ mod tests {
         assert_eq!(relative_residual(0.0, 5.0), 0.0);
         assert_eq!(relative_residual(2.0, 1000.0), 2e-3);
         assert!(relative_residual(1.0, 0.0).is_infinite());
+    }
+
+    #[test]
+    fn fixed_never_asks_for_the_residual_and_the_cap_needs_no_reduction() {
+        let asked = std::cell::Cell::new(0);
+        let eps = |e: f64| {
+            let asked = &asked;
+            move || {
+                asked.set(asked.get() + 1);
+                Ok::<f64, ()>(e)
+            }
+        };
+        let fixed = SweepPolicy::Fixed(3);
+        assert_eq!(
+            [1, 2, 3].map(|k| fixed.another(k, || -> Result<f64, ()> { panic!("asked") })),
+            [Ok(true), Ok(true), Ok(false)]
+        );
+        let adaptive = SweepPolicy::Adaptive { tolerance: 1e-2, max: 4 };
+        assert_eq!(adaptive.another(1, eps(0.5)), Ok(true));
+        assert_eq!(adaptive.another(2, eps(1e-2)), Ok(false), "ε = τ is converged");
+        assert_eq!(adaptive.another(2, eps(f64::NAN)), Ok(false), "a non-finite ε stops");
+        assert_eq!(asked.get(), 3);
+        assert_eq!(adaptive.another(4, eps(0.5)), Ok(false));
+        assert_eq!(asked.get(), 3, "at the cap no residual is needed");
+        assert_eq!(adaptive.another(1, || Err::<f64, _>("exchange")), Err("exchange"));
     }
 
     #[test]
