@@ -1,8 +1,8 @@
 //! The determinism contract under MPI (feature `mpi`): `mpirun -np 2` and `-np 3` runs of
-//! dam_break_2d and dam_break_3d give the same particles, bit for bit, as one in-process
-//! rank, and the runs really had 2 and 3 ranks (`--expect-ranks`, and the summary says
-//! `mpi`): a binary linked to one MPI but launched by another would run as separate size-1
-//! processes. `eisph study` and `eisph stress` under `mpirun -np 2` give what one rank gives
+//! dam_break_2d (fixed and adaptive sweeps) and dam_break_3d give the same particles, bit
+//! for bit, as one in-process rank, and the runs really had 2 and 3 ranks
+//! (`--expect-ranks`, and the summary says `mpi`): a binary linked to one MPI but launched
+//! by another would run as separate size-1 processes. `eisph study` and `eisph stress` under `mpirun -np 2` give what one rank gives
 //! (and say they ran on 2 ranks). scripts/test runs the suite with `--features mpi`.
 
 #![cfg(feature = "mpi")]
@@ -185,6 +185,14 @@ fn dam_break_2d_under_mpi() {
 #[test]
 fn dam_break_3d_under_mpi() {
     contract("dam_break_3d", &["dx_m=0.0146", "output_interval_s=1.0"]);
+}
+
+/// Sweeps chosen per step by the residual (a/20, τ = 10⁻², cap 32: 1 to 32 sweeps a step):
+/// ε is reduced over the MPI ranks before each decision, so they sweep alike.
+#[test]
+fn adaptive_sweeps_under_mpi() {
+    // the value ends the case's `sweeps` line and puts the tolerance under it, in [pressure]
+    contract("dam_break_2d", &["dx_m=0.0073", "output_interval_s=1.0", "sweeps=32\nsweep_tolerance = 1e-2"]);
 }
 
 /// Faces that move every 20 steps under MPI (by the modelled cost; by the measured time
