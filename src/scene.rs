@@ -721,7 +721,7 @@ impl Scene {
             if !(t > 0.0 && t < 1.0) {
                 return Err(invalid(
                     "pressure.sweep_tolerance",
-                    format!("{t} is outside 0 … 1 (a sweep's largest |Δp| over the largest |p|)"),
+                    format!("{t} is outside 0 … 1, both excluded (a sweep's largest |Δp| over the largest |p|)"),
                 ));
             }
         }
