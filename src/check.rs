@@ -64,14 +64,6 @@ pub fn warnings(scene: &Scene) -> Vec<String> {
             }
         }
     }
-    if let Some(s) = params.shifting {
-        w.push(format!(
-            "pressure.shifting = {} is experimental: on cases/dam_break_2d_marrone it cuts crowded particles (a neighbour \
-             closer than dx/2) from 9.9 % to 0.6–2 % but the fluid expands (mean ⟨ρ⟩/ρ0 0.92 against 0.96 at the end) \
-             and the wall sensors' RMS error grows by 0.05–0.1 ρgH; the shift is not part of the projected velocity.",
-            s.coefficient
-        ));
-    }
     // above the bound the longest wave may grow by e every 2/α steps: a run shorter than
     // that sees no e-fold of it
     let eps = long_wave_epsilon(scene);

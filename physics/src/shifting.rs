@@ -4,26 +4,34 @@
 //! treatment after Khayyer et al. 2017, Appl. Ocean Res. 62, 106).
 //!
 //! ```text
-//! ∇C_i  = Σ_j V_j ∇W_ij            (all kinds: walls and dummies fill the support as fluid)
+//! ∇C_i  = Σ_j (m/ρ_j) ∇W_ij     (all kinds: walls and dummies fill the support as fluid)
 //! δr_i  = −D_i ∇C_i,  D_i = A h |u_i| Δt                           [Lind et al. 2012]
-//! at and next to the free surface (ρ_i or a water neighbour's ⟨ρ⟩ below β ρ0) only the
-//! part tangential to the surface:  δr_i = −D_i (I − n_i ⊗ n_i) ∇C_i,
-//! n_i = ∇ρ_i / |∇ρ_i|,  ∇ρ_i = Σ_water j V_j (⟨ρ_j⟩ − ⟨ρ_i⟩) ∇W_ij
+//! ∇·r_i = −Σ_j V F_ij r_ij²       (D on a full rest lattice, less where the support is cut)
+//! surface row  (∇·r_i < 0.85 of the lattice's, or ⟨ρ_i⟩ < β ρ0):  δr_i = 0
+//! surface zone (∇·r_i < 0.98 of it, or a water neighbour's ⟨ρ⟩ < β ρ0):
+//!              δr_i = −D_i (I − n_i ⊗ n_i) ∇C_i,  n_i = ∇ρ_i/|∇ρ_i|,
+//!              ∇ρ_i = Σ_water j V (⟨ρ_j⟩ − ⟨ρ_i⟩) ∇W_ij
 //! |δr_i| ≤ s_max dx
 //! ```
 //!
-//! A naive Fickian shift pushes surface particles out of the fluid (∇C points inwards
-//! wherever the support is cut off by the surface); keeping only the tangential part
-//! there is what the design notes ask for. The normal is not ∇C itself — its projection
-//! would vanish — but the gradient of the summation density, which falls smoothly over a
-//! kernel width towards the surface and so gives the same direction to the surface
-//! particles and to the layers beneath them, whose own ∇C is the disorder to remove.
+//! Why the surface is treated so (each measured on cases/dam_break_2d_marrone, README
+//! "Particle shifting"): ∇C at the surface row is dominated by the cut-off support and
+//! points into the fluid; the plain shift lifts those particles off the surface, and even
+//! a tangential one with a normal a few degrees off keeps a share of that large ∇C along
+//! the true normal — the fluid expanded by 5 %. Beneath the surface row ∇C is the
+//! disorder to remove; its normal part would still push mass towards the surface (the
+//! rows there have a support cut at its far end), hence the tangential shift within a
+//! support of it. The normal is not ∇C itself — its projection would vanish — but the
+//! gradient of the summation density, which falls smoothly over a kernel width towards the
+//! surface. ∇·r sees a cut-off support two rows down where ⟨ρ⟩, dominated by the near
+//! neighbours, does not. Volumes m/ρ_j make ∇C vanish on a smoothly compressed lattice
+//! (the hydrostatic stratification of a one-sweep run) instead of driving mass upwards.
 //!
 //! The shift is computed in the correction pass from the positions the step's lists were
 //! built on and added to Δt u; velocity and pressure are not re-interpolated to the new
-//! position (a second-order correction most ISPH codes leave out). It needs nothing of the
-//! neighbours that the step has not exchanged already (positions, ⟨ρ⟩), so it costs no
-//! pass and no message, and every decomposition shifts every particle by the same bits.
+//! position (u += δr·∇u went unstable). It needs nothing of the neighbours that the step
+//! has not exchanged already (positions, ⟨ρ⟩), so it costs no pass and no message, and
+//! every decomposition shifts every particle by the same bits.
 
 use crate::kernel::Kernel;
 use crate::particles::Kind;
@@ -152,6 +160,7 @@ mod tests {
             alpha: 0.0,
             beta: 0.95,
             sweeps: 1,
+            sweep_tolerance: None,
             pressure: PressureModel::Eisph,
             wall_pressure: WallPressure::Extrapolated,
             wall_damping: 0.1,
@@ -169,7 +178,7 @@ mod tests {
     /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
     fn sums(
         c: &Constants,
-        sc: &ShiftConstants,
+        _: &ShiftConstants,
         xi: Vector<2>,
         others: &[Vector<2>],
         rho: &dyn Fn(Vector<2>) -> f64,
@@ -201,32 +210,46 @@ mod tests {
     }
 
     #[test]
-    fn a_surface_particle_is_not_pushed_out_of_the_fluid() {
+    fn the_surface_row_stays_and_the_rows_beneath_move_along_it() {
         let (c, s, dx) = constants();
         // fluid below z = 0; the surface row at z = 0, ⟨ρ⟩ falling towards it
-        let pts = lattice(dx, 6, 0);
+        let pts = lattice(dx, 12, 0);
         let rho = |x: Vector<2>| c.rho0 * (1.0 - 0.05 * (x[1] / dx + 2.0).max(0.0));
-        let xi = Vector([0.0, 0.0]);
-        let others: Vec<_> = pts.iter().copied().filter(|x| x.norm2() > 0.0).collect();
-        let naive = sums(&c, &s, xi, &others, &rho).grad_c * (-1.0);
-        assert!(naive[1] > 0.0, "a plain Fickian shift would lift it out");
-        let dr = sums(&c, &s, xi, &others, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
-        assert!(dr[1].abs() < 1e-9 * dx, "only the tangential part: {dr:?}");
-        // beside a crowded surface neighbour it still moves along the surface
-        let mut crowded = others.clone();
-        crowded.push(Vector([0.4 * dx, 0.0]));
-        let dr = sums(&c, &s, xi, &crowded, &rho).shift(&c, &s, rho(xi), 1.0, 1e-3);
-        assert!(dr[0] < 0.0, "away from the crowding along the surface: {dr:?}");
+        let beside = |x: Vector<2>, crowd: Option<Vector<2>>| {
+            let mut others: Vec<_> = pts.iter().copied().filter(|y| (*y - x).norm2() > 0.0).collect();
+            others.extend(crowd);
+            sums(&c, &s, x, &others, &rho)
+        };
+        let top = Vector([0.0, 0.0]);
+        assert!(beside(top, None).grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
+        for crowd in [None, Some(Vector([0.4 * dx, 0.0])), Some(Vector([0.0, -0.4 * dx]))] {
+            assert_eq!(beside(top, crowd).shift(&c, &s, rho(top), 1.0, 1e-3), Vector::ZERO, "surface row, {crowd:?}");
+        }
+        let below = Vector([0.0, -dx]);
+        assert!(rho(below) >= c.beta * c.rho0, "the row beneath is not free surface by ⟨ρ⟩");
+        let dr = beside(below, Some(Vector([0.4 * dx, -dx]))).shift(&c, &s, rho(below), 1.0, 1e-3);
+        assert!(dr[0] < 0.0, "away from the crowding: {dr:?}");
+        assert!(dr[1].abs() < 1e-9 * dx, "along the surface only: {dr:?}");
+        // deep inside, the full shift
+        let deep = Vector([0.0, -5.0 * dx]);
+        let dr = beside(deep, Some(Vector([0.0, -5.4 * dx]))).shift(&c, &s, rho(deep), 1.0, 1e-3);
+        assert!(dr[1] > 0.0 && dr[0].abs() < 1e-9 * dx, "away from the crowding, across: {dr:?}");
     }
 
+    /// A particle displaced by ε from its lattice site feels ∇C = K ε with K = 0.48/dx²
+    /// (Wendland C2, h = 1.4 dx, lattice-normalised): the shift −D ∇C restores it without
+    /// overshoot while D K < 1, i.e. A h |u| Δt < 2.1 dx² (A = 20 at Marrone's H/dx = 40:
+    /// D K ≈ 0.9 at 5 m/s and Δt = 2·10⁻⁴ s — the cap and A ≤ 20 matter).
     #[test]
-    fn stiffness_probe() {
+    fn a_displaced_particle_is_pulled_back_with_the_stiffness_the_docs_state() {
         let (c, s, dx) = constants();
         let mut pts = lattice(dx, 6, 6);
         pts.retain(|x| x.norm2() > 0.0);
         let eps = 1e-3 * dx;
         let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).grad_c * s.volume;
-        println!("K = {:.4} / dx^2, h/dx = {}", g[0] / eps * dx * dx, c.kernel.h() / dx);
+        let k = g[0] / eps * dx * dx;
+        assert!((0.45..0.51).contains(&k), "K = {k:.4}/dx²");
+        assert!(g[1].abs() < 1e-9 * g[0]);
     }
 
     #[test]

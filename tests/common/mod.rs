@@ -248,3 +248,18 @@ pub fn crowded_shares(out: &Path, dim: usize, distance: f64) -> Vec<(PathBuf, f6
     }
     shares
 }
+
+/// Of each snapshot in `out/snapshots` (in step order), the mean ⟨ρ⟩ of its fluid.
+pub fn mean_fluid_density(out: &Path) -> Vec<(PathBuf, f64)> {
+    snapshots(out)
+        .into_iter()
+        .map(|path| {
+            let file = hdf5_pure::File::open(&path).expect("hdf5");
+            let kind = file.dataset("kind").unwrap().read_u64().unwrap();
+            let rho = file.dataset("rho").unwrap().read_f64().unwrap();
+            let fluid: Vec<f64> = rho.iter().zip(&kind).filter(|(_, k)| **k == 0).map(|(r, _)| *r).collect();
+            let mean = fluid.iter().sum::<f64>() / fluid.len().max(1) as f64;
+            (path, mean)
+        })
+        .collect()
+}
