@@ -579,17 +579,7 @@ pub fn pressure_acceleration<const D: usize>(
             }
         }
         if let Some(s) = &c.shifting {
-            shift_out[li] = order.shift(
-                c,
-                s,
-                rho[i],
-                (vel_star[i] + acc * dt).norm().max(if std::env::var_os("EISPH_SHIFT_PROBE").is_some() {
-                    1.0
-                } else {
-                    0.0
-                }),
-                dt,
-            );
+            shift_out[li] = order.shift(c, s, rho[i], (vel_star[i] + acc * dt).norm(), dt);
         }
         acc_out[li] = acc;
     }
