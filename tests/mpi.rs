@@ -147,9 +147,11 @@ fn mpirun_with(np: usize, scene: &Path, out: &Path, extra: &[&str]) -> serde_jso
 }
 
 fn contract(case: &str, overrides: &[&str]) {
-    let base = std::env::temp_dir().join(format!("eisph-mpi-{}-{case}", std::process::id()));
     let scene_file = scene_file(case, overrides);
     let scene_path = &scene_file.0;
+    // the scene file's name is unique per call: two contracts on one case run concurrently
+    let stem = scene_path.file_stem().unwrap().to_string_lossy();
+    let base = std::env::temp_dir().join(format!("eisph-mpi-{}-{stem}", std::process::id()));
     let scene = eisph::scene::Scene::load(scene_path).unwrap();
     let reference = {
         let out = base.join("in-process");
