@@ -35,7 +35,6 @@
 
 use crate::kernel::Kernel;
 use crate::particles::Kind;
-use crate::stages::Constants;
 use crate::vector::Vector;
 use serde::{Deserialize, Serialize};
 
@@ -60,6 +59,10 @@ pub struct ShiftConstants {
     /// [`SURFACE_ZONE`] times ∇·r of a full rest lattice: below it a particle's support
     /// is cut off by the free surface.
     pub zone_spread: f64,
+    /// ρ0 [kg/m^D].
+    pub rho0: f64,
+    /// β ρ0: below it a particle is free surface (as the pressure sweep takes it).
+    pub surface_rho: f64,
 }
 
 /// The share of a full neighbourhood's ∇·r below which a particle is taken to be at or
@@ -72,7 +75,9 @@ pub const SURFACE_ZONE: f64 = 0.98;
 pub const SURFACE_ROW: f64 = 0.85;
 
 impl ShiftConstants {
-    pub fn new(s: &Shifting, kernel: &Kernel, dx: f64, dim: usize) -> Self {
+    /// For a run with `kernel` (lattice-normalised as the stages use it), spacing `dx`,
+    /// reference density ρ0 and free-surface threshold β.
+    pub fn new(s: &Shifting, kernel: &Kernel, dx: f64, dim: usize, (rho0, beta): (f64, f64)) -> Self {
         let volume = dx.powi(dim as i32);
         let reach = (kernel.support() / dx).ceil() as i64;
         let mut spread = 0.0;
@@ -88,6 +93,8 @@ impl ShiftConstants {
             max_step: s.max_over_dx * dx,
             volume,
             zone_spread: SURFACE_ZONE * spread,
+            rho0,
+            surface_rho: beta * rho0,
         }
     }
 }
@@ -109,21 +116,21 @@ impl<const D: usize> ShiftSums<D> {
 
     /// Neighbour j at r = x_i − x_j with F(|r|), its kind and ⟨ρ_j⟩, of particle i with ⟨ρ_i⟩.
     #[inline]
-    pub(crate) fn add(&mut self, c: &Constants, (r, f): (Vector<D>, f64), kind: Kind, (rho_j, rho_i): (f64, f64)) {
+    pub(crate) fn add(&mut self, s: &ShiftConstants, (r, f): (Vector<D>, f64), kind: Kind, (rho_j, rho_i): (f64, f64)) {
         let r2 = r.norm2();
-        self.grad_c += r * (f * c.rho0 / rho_j);
+        self.grad_c += r * (f * s.rho0 / rho_j);
         self.spread -= f * r2;
         if kind.is_water() {
             self.grad_rho += r * (f * (rho_j - rho_i));
-            self.near_surface |= c.free_surface(rho_j);
+            self.near_surface |= rho_j < s.surface_rho;
         }
     }
 
     /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt.
     #[inline]
-    pub(crate) fn shift(self, c: &Constants, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
+    pub(crate) fn shift(self, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
         let spread = self.spread * s.volume;
-        if c.free_surface(rho) || spread < SURFACE_ROW * s.zone_spread / SURFACE_ZONE {
+        if rho < s.surface_rho || spread < SURFACE_ROW * s.zone_spread / SURFACE_ZONE {
             return Vector::ZERO;
         }
         let mut g = self.grad_c * s.volume;
@@ -146,7 +153,7 @@ mod tests {
     use super::*;
     use crate::kernel::KernelKind;
     use crate::params::{Params, PressureModel, TimeStepPolicy};
-    use crate::stages::WallPressure;
+    use crate::stages::{Constants, WallPressure};
 
     fn constants() -> (Constants, ShiftConstants, f64) {
         let p = Params {
@@ -171,14 +178,15 @@ mod tests {
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         };
         let c = p.constants(2);
-        let s = ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, &c.kernel, p.dx, 2);
+        let s =
+            ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, &c.kernel, p.dx, 2, (p.rho0, p.beta));
         (c, s, p.dx)
     }
 
     /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
     fn sums(
         c: &Constants,
-        _: &ShiftConstants,
+        sc: &ShiftConstants,
         xi: Vector<2>,
         others: &[Vector<2>],
         rho: &dyn Fn(Vector<2>) -> f64,
@@ -187,7 +195,7 @@ mod tests {
         for &xj in others {
             let r = xi - xj;
             if r.norm2() > 0.0 && r.norm() < c.kernel.support() {
-                s.add(c, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+                s.add(sc, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
             }
         }
         s
@@ -203,7 +211,7 @@ mod tests {
         let mut pts = lattice(dx, 6, 6);
         let xi = Vector([0.3 * dx, 0.0]); // pushed towards (dx, 0)
         pts.retain(|x| x.norm2() > 0.0);
-        let dr = sums(&c, &s, xi, &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 1.0, 1e-3);
+        let dr = sums(&c, &s, xi, &pts, &|_| c.rho0).shift(&s, c.rho0, 1.0, 1e-3);
         assert!(dr[0] < 0.0, "moves back towards the hole it left: {dr:?}");
         assert!(dr[1].abs() < 1e-12 * dx, "symmetric across x: {dr:?}");
         assert!(dr.norm() <= s.max_step * (1.0 + 1e-12));
@@ -223,16 +231,16 @@ mod tests {
         let top = Vector([0.0, 0.0]);
         assert!(beside(top, None).grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
         for crowd in [None, Some(Vector([0.4 * dx, 0.0])), Some(Vector([0.0, -0.4 * dx]))] {
-            assert_eq!(beside(top, crowd).shift(&c, &s, rho(top), 1.0, 1e-3), Vector::ZERO, "surface row, {crowd:?}");
+            assert_eq!(beside(top, crowd).shift(&s, rho(top), 1.0, 1e-3), Vector::ZERO, "surface row, {crowd:?}");
         }
         let below = Vector([0.0, -dx]);
         assert!(rho(below) >= c.beta * c.rho0, "the row beneath is not free surface by ⟨ρ⟩");
-        let dr = beside(below, Some(Vector([0.4 * dx, -dx]))).shift(&c, &s, rho(below), 1.0, 1e-3);
+        let dr = beside(below, Some(Vector([0.4 * dx, -dx]))).shift(&s, rho(below), 1.0, 1e-3);
         assert!(dr[0] < 0.0, "away from the crowding: {dr:?}");
         assert!(dr[1].abs() < 1e-9 * dx, "along the surface only: {dr:?}");
         // deep inside, the full shift
         let deep = Vector([0.0, -5.0 * dx]);
-        let dr = beside(deep, Some(Vector([0.0, -5.4 * dx]))).shift(&c, &s, rho(deep), 1.0, 1e-3);
+        let dr = beside(deep, Some(Vector([0.0, -5.4 * dx]))).shift(&s, rho(deep), 1.0, 1e-3);
         assert!(dr[1] > 0.0 && dr[0].abs() < 1e-9 * dx, "away from the crowding, across: {dr:?}");
     }
 
@@ -256,7 +264,7 @@ mod tests {
     fn a_still_particle_does_not_move() {
         let (c, s, dx) = constants();
         let pts = lattice(dx, 4, 4);
-        let dr = sums(&c, &s, Vector([0.3 * dx, 0.0]), &pts, &|_| c.rho0).shift(&c, &s, c.rho0, 0.0, 1e-3);
+        let dr = sums(&c, &s, Vector([0.3 * dx, 0.0]), &pts, &|_| c.rho0).shift(&s, c.rho0, 0.0, 1e-3);
         assert_eq!(dr, Vector::ZERO);
     }
 }

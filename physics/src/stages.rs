@@ -556,8 +556,8 @@ pub fn pressure_acceleration<const D: usize>(
             let r2 = r.norm2();
             let f = k.f(r2.sqrt());
             grad += r * (c.mass * (pi + p[j] / (rho[j] * rho[j])) * f);
-            if c.shifting.is_some() {
-                order.add(c, (r, f), kind[j], (rho[j], rho[i]));
+            if let Some(s) = &c.shifting {
+                order.add(s, (r, f), kind[j], (rho[j], rho[i]));
             }
             if !kind[j].is_water() {
                 towards_boundary += r * f;
@@ -579,7 +579,7 @@ pub fn pressure_acceleration<const D: usize>(
             }
         }
         if let Some(s) = &c.shifting {
-            shift_out[li] = order.shift(c, s, rho[i], (vel_star[i] + acc * dt).norm(), dt);
+            shift_out[li] = order.shift(s, rho[i], (vel_star[i] + acc * dt).norm(), dt);
         }
         acc_out[li] = acc;
     }
