@@ -65,10 +65,10 @@ pub struct ShiftConstants {
     pub surface_rho: f64,
 }
 
-/// The share of a full neighbourhood's ∇·r below which a particle is taken to be at or
-/// next to the free surface: the surface row and the one beneath it (∇·r weights far
-/// neighbours, r² F, so it sees a cut-off support two rows down where ⟨ρ⟩, dominated by
-/// the near ones, does not; a compressed or disordered interior stays within a few %).
+/// The share of a full neighbourhood's ∇·r below which a particle is taken to be within
+/// a support of the free surface (∇·r weights far neighbours, r² F, so it sees a support
+/// cut off at its far end where ⟨ρ⟩, dominated by the near ones, does not; a compressed
+/// or disordered interior stays within a few % of the lattice's).
 pub const SURFACE_ZONE: f64 = 0.98;
 
 /// The share of a full neighbourhood's ∇·r below which a particle is in the surface row.
