@@ -201,6 +201,9 @@ pub struct BlockNeighbours {
     /// candidate indices and their positions (flattened, D per candidate).
     candidates: Vec<u32>,
     candidate_pos: Vec<f64>,
+    /// The kept candidates of one particle, and its squared distances to all candidates.
+    kept: Vec<u32>,
+    r2: Vec<f64>,
 }
 
 impl BlockNeighbours {
@@ -223,17 +226,18 @@ impl BlockNeighbours {
 
     /// Bytes held by the lists (capacity).
     pub fn bytes(&self) -> usize {
-        4 * (self.offsets.capacity() + self.indices.capacity() + self.candidates.capacity())
-            + 8 * self.candidate_pos.capacity()
+        4 * (self.offsets.capacity() + self.indices.capacity() + self.candidates.capacity() + self.kept.capacity())
+            + 8 * (self.candidate_pos.capacity() + self.r2.capacity())
     }
 
     /// Rebuilds the lists of particles `range` against all stored particles; particles for
     /// which `skip(i)` holds get empty lists (dummies: no stage reads their neighbours).
     ///
     /// Consecutive particles of one cell share their candidates: the adjacent cells are
-    /// gathered once per run of a cell into a contiguous buffer, then each particle filters
-    /// it by distance. The order is the same as cell-by-cell: cells in increasing order,
-    /// particles by id.
+    /// gathered once per run of a cell into contiguous buffers (indices, and the positions
+    /// axis by axis so that the distance loop vectorises), then each particle filters them
+    /// by distance without a branch per candidate. The order is the same as cell-by-cell:
+    /// cells in increasing order, particles by id.
     #[allow(clippy::too_many_arguments)]
     pub fn rebuild<const D: usize>(
         &mut self,
@@ -251,6 +255,8 @@ impl BlockNeighbours {
         self.offsets.push(0);
         let mut candidates = std::mem::take(&mut self.candidates);
         let mut at = std::mem::take(&mut self.candidate_pos);
+        let mut kept = std::mem::take(&mut self.kept);
+        let mut r2 = std::mem::take(&mut self.r2);
         let mut i = range.start;
         while i < range.end {
             let cell = cell_of[i];
@@ -258,27 +264,48 @@ impl BlockNeighbours {
             while run_end < range.end && cell_of[run_end] == cell {
                 run_end += 1;
             }
+            if (i..run_end).all(&skip) {
+                self.offsets.extend(std::iter::repeat_n(self.indices.len() as u32, run_end - i));
+                i = run_end;
+                continue;
+            }
+            // the run's box, and the candidates within r_c of it (a third of the cells'
+            // contents in 3-D: their corners and edges are out of reach)
+            let (mut lo, mut hi) = (pos[i], pos[i]);
+            for x in &pos[i + 1..run_end] {
+                for a in 0..D {
+                    lo[a] = lo[a].min(x[a]);
+                    hi[a] = hi[a].max(x[a]);
+                }
+            }
             candidates.clear();
-            at.clear();
             grid.for_each_adjacent(grid.coords(cell as usize), |c| {
                 for j in table.range(c) {
-                    candidates.push(j as u32);
-                    at.extend_from_slice(&pos[j].0);
+                    let x = pos[j];
+                    let mut d2 = 0.0;
+                    for a in 0..D {
+                        let d = (lo[a] - x[a]).max(x[a] - hi[a]).max(0.0);
+                        d2 += d * d;
+                    }
+                    if d2 < support2 {
+                        candidates.push(j as u32);
+                    }
                 }
             });
+            let n = candidates.len();
+            at.clear();
+            at.resize(D * n, 0.0);
+            for (c, &j) in candidates.iter().enumerate() {
+                for a in 0..D {
+                    at[a * n + c] = pos[j as usize][a];
+                }
+            }
+            kept.resize(n, 0);
+            r2.resize(n, 0.0);
             for k in i..run_end {
                 if !skip(k) {
-                    let xk = pos[k];
-                    for (&j, xj) in candidates.iter().zip(at.chunks_exact(D)) {
-                        let mut r2 = 0.0;
-                        for a in 0..D {
-                            let d = xk[a] - xj[a];
-                            r2 += d * d;
-                        }
-                        if j as usize != k && r2 < support2 {
-                            self.indices.push(j);
-                        }
-                    }
+                    let len = within(pos[k], k as u32, (&candidates, &at), support2, &mut r2, &mut kept);
+                    self.indices.extend_from_slice(&kept[..len]);
                 }
                 self.offsets.push(self.indices.len() as u32);
             }
@@ -286,7 +313,49 @@ impl BlockNeighbours {
         }
         self.candidates = candidates;
         self.candidate_pos = at;
+        self.kept = kept;
+        self.r2 = r2;
     }
+}
+
+/// Writes to the front of `kept` the candidates (other than `me`) closer than √`support2`
+/// to `x`, in candidate order, and returns how many; `at` holds the candidates' positions
+/// axis by axis and `r2` is scratch of one per candidate. The squared distances are summed
+/// axis by axis over all candidates (a loop that vectorises, the same sum in the same
+/// order as per pair), then compacted with an unconditional store and a count that
+/// advances by the test, without a branch a random neighbourhood would mispredict.
+#[inline]
+fn within<const D: usize>(
+    x: Vector<D>,
+    me: u32,
+    (candidates, at): (&[u32], &[f64]),
+    support2: f64,
+    r2: &mut [f64],
+    kept: &mut [u32],
+) -> usize {
+    let n = candidates.len();
+    r2.fill(0.0);
+    for (a, column) in at.chunks_exact(n).enumerate() {
+        let xa = x[a];
+        for (r, &p) in r2.iter_mut().zip(column) {
+            let d = xa - p;
+            *r += d * d;
+        }
+    }
+    let mut len = 0;
+    for (js, rs) in candidates.chunks(8).zip(r2.chunks(8)) {
+        let mut mask = 0u32;
+        for (b, (&j, &r)) in js.iter().zip(rs).enumerate() {
+            mask |= u32::from((r < support2) & (j != me)) << b;
+        }
+        if mask != 0 {
+            for (b, &j) in js.iter().enumerate() {
+                kept[len] = j;
+                len += ((mask >> b) & 1) as usize;
+            }
+        }
+    }
+    len
 }
 
 /// The O(N²) oracle: indices of all particles within r_c of particle `i`, sorted by
