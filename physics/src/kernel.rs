@@ -123,9 +123,66 @@ impl Kernel {
         }
     }
 
+    /// W and F of a batch of squared distances: `w[n]` = W(√`r2[n]`) and `f[n]` =
+    /// F(√`r2[n]`), the same bits as [`Self::w`] and [`Self::f`] pair by pair, in loops
+    /// without branches (selects) that vectorise. `w` may be empty (F only).
+    pub fn batch(&self, r2: &[f64], w: &mut [f64], f: &mut [f64]) {
+        let (sigma, sigma_grad, inv_h) = (self.sigma, self.sigma_grad, self.inv_h);
+        match self.kind {
+            KernelKind::WendlandC2 => {
+                let wendland = |r2: f64| {
+                    let q = r2.sqrt() * inv_h;
+                    let t = 1.0 - 0.5 * q;
+                    let t2 = t * t;
+                    let inside = q < 2.0;
+                    let w = if inside { sigma * t2 * t2 * (2.0 * q + 1.0) } else { 0.0 };
+                    let f = if inside { -5.0 * sigma_grad * t * t * t } else { 0.0 };
+                    (w, f)
+                };
+                fill(r2, w, f, wendland);
+            }
+            KernelKind::CubicSpline => {
+                let cubic = |r2: f64| {
+                    let q = r2.sqrt() * inv_h;
+                    let t = 2.0 - q;
+                    let w = if q >= 2.0 {
+                        0.0
+                    } else if q < 1.0 {
+                        sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+                    } else {
+                        sigma * 0.25 * t * t * t
+                    };
+                    let f = if q >= 2.0 {
+                        0.0
+                    } else if q < 1.0 {
+                        sigma_grad * (-3.0 + 2.25 * q)
+                    } else {
+                        -0.75 * sigma_grad * t * t / q
+                    };
+                    (w, f)
+                };
+                fill(r2, w, f, cubic);
+            }
+        }
+    }
+
     /// W(0), the self contribution to summation density.
     pub fn w0(&self) -> f64 {
         self.w(0.0)
+    }
+}
+
+/// `(w[n], f[n]) = kernel(r2[n])`, or `f[n]` alone when `w` is empty.
+#[inline(always)]
+fn fill(r2: &[f64], w: &mut [f64], f: &mut [f64], kernel: impl Fn(f64) -> (f64, f64)) {
+    if w.is_empty() {
+        for (f, &r2) in f.iter_mut().zip(r2) {
+            *f = kernel(r2).1;
+        }
+    } else {
+        for ((w, f), &r2) in w.iter_mut().zip(f.iter_mut()).zip(r2) {
+            (*w, *f) = kernel(r2);
+        }
     }
 }
 
@@ -174,6 +231,24 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn batch_is_pair_by_pair(h in 1e-3f64..10.0, qs in prop::collection::vec(0.0f64..2.5, 1..40)) {
+            for kind in [KernelKind::WendlandC2, KernelKind::CubicSpline] {
+                let k = Kernel::new(kind, h, 3).scaled(1.01, 0.99);
+                let r2: Vec<f64> = qs.iter().map(|q| (q * h) * (q * h)).collect();
+                let (mut w, mut f) = (vec![0.0; r2.len()], vec![0.0; r2.len()]);
+                k.batch(&r2, &mut w, &mut f);
+                let mut f_only = vec![0.0; r2.len()];
+                k.batch(&r2, &mut [], &mut f_only);
+                for n in 0..r2.len() {
+                    let r = r2[n].sqrt();
+                    prop_assert_eq!(w[n].to_bits(), k.w(r).to_bits());
+                    prop_assert_eq!(f[n].to_bits(), k.f(r).to_bits());
+                    prop_assert_eq!(f_only[n].to_bits(), k.f(r).to_bits());
+                }
+            }
+        }
+
         #[test]
         fn compact_support(h in 1e-3f64..10.0, q in 2.0f64..100.0) {
             for kind in [KernelKind::WendlandC2, KernelKind::CubicSpline] {

@@ -108,6 +108,8 @@ pub(crate) struct Scratch<const D: usize> {
     pub(crate) vel_star: Vec<Vector<D>>,
     pub(crate) source: Vec<f64>,
     pub(crate) p_next: Vec<f64>,
+    /// p/ρ² of every stored particle, for the correction.
+    pub(crate) p_over_rho2: Vec<f64>,
     pub(crate) acc: Vec<Vector<D>>,
     /// Normal speed the wall guard took from each fluid particle this step.
     pub(crate) guard: Vec<f64>,
@@ -615,13 +617,14 @@ impl<const D: usize> Solver<D> {
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let (blocks, _, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, p) = (&ps.kind, &ps.pos, &ps.rho, &ps.p);
-        let vel_star = &self.scratch.vel_star;
+        let (kind, pos, rho) = (&ps.kind, &ps.pos, &ps.rho);
+        stages::pressure_over_density2(&ps.p, rho, &mut self.scratch.p_over_rho2);
+        let (vel_star, p_over_rho2) = (&self.scratch.vel_star, &self.scratch.p_over_rho2);
         run.run(
             "correct",
             blocks,
             ((&mut self.scratch.acc[..], &mut self.scratch.guard[..]), &mut self.scratch.shift[..]),
-            &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p, vel_star, dt, out),
+            &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p_over_rho2, vel_star, dt, out),
             None,
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })?;

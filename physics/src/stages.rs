@@ -56,6 +56,7 @@
 
 use crate::kernel::Kernel;
 use crate::neighbours::BlockNeighbours;
+use crate::pairs::Pairs;
 use crate::particles::Kind;
 use crate::shifting::{ShiftConstants, ShiftSums};
 use crate::vector::Vector;
@@ -163,6 +164,7 @@ pub fn density_predict<const D: usize>(
 ) {
     let k = &c.kernel;
     let self_term = c.mass * k.w0();
+    let mut pairs = Pairs::default();
     for (li, i) in nb.range().enumerate() {
         match kind[i] {
             Kind::Dummy => {
@@ -188,13 +190,13 @@ pub fn density_predict<const D: usize>(
                 let (xi, ui) = (pos[i], vel[i]);
                 let mut rho = self_term;
                 let mut visc = Vector::ZERO;
-                for &j in nb.of(li) {
-                    let j = j as usize;
-                    let r2 = (xi - pos[j]).norm2();
-                    let r = r2.sqrt();
-                    rho += c.mass * k.w(r); // [A12 eq. 9]
+                let js = nb.of(li);
+                pairs.load(k, xi, js, pos, true);
+                pairs.weigh(|r2, f| c.nu * c.laplacian_weight(r2, f));
+                for ((&j, &w), &nu_a) in js.iter().zip(&pairs.w).zip(&pairs.a) {
+                    rho += c.mass * w; // [A12 eq. 9]
                     // Morris: m_j (2ν/ρ0) (r·∇W)/(r² + η²) (u_i − u_j) = −ν a_ij (u_i − u_j)
-                    visc -= (ui - vel[j]) * (c.nu * c.laplacian_weight(r2, k.f(r)));
+                    visc -= (ui - vel[j as usize]) * nu_a;
                 }
                 rho_out[li] = rho;
                 vel_out[li] = ui + (visc + gravity) * dt;
@@ -401,6 +403,7 @@ pub fn source_sweep<const D: usize>(
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
     let m = WallMotion { vel, vel_star, dt };
+    let mut pairs = Pairs::default();
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
@@ -420,14 +423,15 @@ pub fn source_sweep<const D: usize>(
             Kind::Fluid => {
                 let ui = vel_star[i];
                 wet = true;
-                for &j in nb.of(li) {
+                let js = nb.of(li);
+                pairs.load(k, xi, js, pos, false);
+                pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
+                for (n, &j) in js.iter().enumerate() {
                     let j = j as usize;
-                    let r = xi - pos[j];
-                    let r2 = r.norm2();
-                    let f = k.f(r2.sqrt());
+                    let (r, f) = (pairs.r[n], pairs.f[n]);
                     div += c.mass * (vel_star[j] - ui).dot(r * f);
                     let mirror = (mirror_walls && !kind[j].is_water()).then(|| (vel_star[j], m.acc(j)));
-                    sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
+                    sums.add(pairs.a[n], p[j], mirror, r, f);
                 }
                 sums.finish(c, ui, gravity, dt);
             }
@@ -475,6 +479,7 @@ pub fn pressure_sweep<const D: usize>(
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
     let m = WallMotion { vel, vel_star, dt };
+    let mut pairs = Pairs::default();
     for (li, i) in nb.range().enumerate() {
         out[li] = match kind[i] {
             Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity - m.acc(i)),
@@ -488,13 +493,14 @@ pub fn pressure_sweep<const D: usize>(
                 let mut sums = RowSums::new();
                 let fluid = kind[i] == Kind::Fluid;
                 let mut wet = fluid;
-                for &j in nb.of(li) {
+                let js = nb.of(li);
+                pairs.load(k, xi, js, pos, false);
+                pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
+                for (n, &j) in js.iter().enumerate() {
                     let j = j as usize;
-                    let r = xi - pos[j];
-                    let r2 = r.norm2();
-                    let f = k.f(r2.sqrt());
+                    let (r, f) = (pairs.r[n], pairs.f[n]);
                     let mirror = (fluid && mirror_walls && !kind[j].is_water()).then(|| (vel_star[j], m.acc(j)));
-                    sums.add(c.laplacian_weight(r2, f), p[j], mirror, r, f);
+                    sums.add(pairs.a[n], p[j], mirror, r, f);
                     wet |= kind[j].is_water();
                 }
                 sums.finish(c, vel_star[i], gravity, dt);
@@ -504,8 +510,15 @@ pub fn pressure_sweep<const D: usize>(
     }
 }
 
+/// p/ρ² of every stored particle, the term the correction's symmetric gradient reads per
+/// pair (computed once per particle instead of once per pair).
+pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(p.iter().zip(rho).map(|(&p, &rho)| p / (rho * rho)));
+}
+
 /// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
-/// (symmetric form) limited by the wall guard below; zero for walls and dummies. `out.1`
+/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below; zero for walls and dummies. `out.1`
 /// receives the normal speed the guard took away (0 where it did nothing).
 ///
 /// Wall guard (no penetration of the wall face): a fluid particle whose new centre
@@ -531,12 +544,13 @@ pub fn pressure_acceleration<const D: usize>(
     kind: &[Kind],
     pos: &[Vector<D>],
     rho: &[f64],
-    p: &[f64],
+    p_over_rho2: &[f64],
     vel_star: &[Vector<D>],
     dt: f64,
     ((acc_out, guard_out), shift_out): ((&mut [Vector<D>], &mut [f64]), &mut [Vector<D>]),
 ) {
     let k = &c.kernel;
+    let mut pairs = Pairs::default();
     for (li, i) in nb.range().enumerate() {
         guard_out[li] = 0.0;
         shift_out[li] = Vector::ZERO;
@@ -545,17 +559,17 @@ pub fn pressure_acceleration<const D: usize>(
             continue;
         }
         let xi = pos[i];
-        let pi = p[i] / (rho[i] * rho[i]);
+        let pi = p_over_rho2[i];
         let mut grad = Vector::ZERO;
         let mut towards_boundary = Vector::ZERO;
         let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
         let mut order = ShiftSums::new();
-        for &j in nb.of(li) {
+        let js = nb.of(li);
+        pairs.load(k, xi, js, pos, false);
+        for (n, &j) in js.iter().enumerate() {
             let j = j as usize;
-            let r = xi - pos[j];
-            let r2 = r.norm2();
-            let f = k.f(r2.sqrt());
-            grad += r * (c.mass * (pi + p[j] / (rho[j] * rho[j])) * f);
+            let (r, r2, f) = (pairs.r[n], pairs.r2[n], pairs.f[n]);
+            grad += r * (c.mass * (pi + p_over_rho2[j]) * f);
             if let Some(s) = &c.shifting {
                 order.add(s, (r, f), kind[j], (rho[j], rho[i]));
             }

@@ -411,6 +411,8 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     let (blocks, ps) = (s.sub.blocks(), &s.sub.particles);
     // no walls: the wall guard never acts
     let still = vec![Vector::ZERO; ps.len()];
+    let mut p_over_rho2 = Vec::new();
+    stages::pressure_over_density2(&ps.p, &ps.rho, &mut p_over_rho2);
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
         let mut guard = vec![0.0; out.len()];
         let mut shift = vec![Vector::ZERO; out.len()];
@@ -420,7 +422,7 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
             &ps.kind,
             &ps.pos,
             &ps.rho,
-            &ps.p,
+            &p_over_rho2,
             &still,
             1e-6,
             ((out, &mut guard), &mut shift),
