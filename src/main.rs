@@ -75,7 +75,7 @@ enum Command {
         /// Scene file (TOML).
         scene: PathBuf,
         /// Keys and values to combine, e.g. `dx=0.05,0.025,pressure=eisph,isph,wcsph`
-        /// (keys: dx, h_over_dx, pressure, sweeps, sweep_tolerance, alpha, beta, tolerance, dt, cfl, end_time).
+        /// (keys: dx, h_over_dx, pressure, sweeps, sweep_tolerance, shifting, alpha, beta, tolerance, dt, cfl, dt_max, end_time).
         #[arg(long, required = true)]
         vary: Vec<String>,
         /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)), front (front gauge
@@ -295,7 +295,11 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 summary.particles.total,
                 summary
                     .peak_memory_bytes
-                    .map(|b| format!("{:.1} MiB", b as f64 / 1048576.0))
+                    .map(|b| format!(
+                        "{:.1} MiB ({:.0} B per particle)",
+                        b as f64 / 1048576.0,
+                        b as f64 / summary.particles.total.max(1) as f64
+                    ))
                     .unwrap_or_else(|| "unknown".into()),
             );
             if let Some(s) = &summary.eisph_sweeps {

@@ -269,8 +269,9 @@ impl BlockNeighbours {
                 i = run_end;
                 continue;
             }
-            // the run's box, and the candidates within r_c of it (a third of the cells'
-            // contents in 3-D: their corners and edges are out of reach)
+            // the run's box, and the candidates within r_c of it: the corners and edges of
+            // the adjacent cells are out of reach (exact: a pair within r_c is within r_c of
+            // the box, and rounding is monotone)
             let (mut lo, mut hi) = (pos[i], pos[i]);
             for x in &pos[i + 1..run_end] {
                 for a in 0..D {

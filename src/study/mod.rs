@@ -158,7 +158,7 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 12] = [
+const KEYS: [Key; 13] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "pressure", table: "pressure", field: "solver", kind: ValueKind::Text },
@@ -170,6 +170,7 @@ const KEYS: [Key; 12] = [
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },
     Key { name: "dt", table: "time_step", field: "dt_s", kind: ValueKind::Float },
     Key { name: "cfl", table: "time_step", field: "cfl", kind: ValueKind::Float },
+    Key { name: "dt_max", table: "time_step", field: "max_s", kind: ValueKind::Float },
     Key { name: "end_time", table: "simulation", field: "end_time_s", kind: ValueKind::Float },
 ];
 

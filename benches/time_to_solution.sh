@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Time to solution on SPHERIC Test 2 (cases/peer_dam_break_3d, dx = 0.02, to t = 0.6 s) for the
+# step sizes and sweep counts the study chose (README "Against the peers"): the shipped
+# cfl = 0.05 / max 1 ms with one sweep, cfl = 0.3 / max 5 ms with one sweep, and cfl = 0.3 with
+# sweeps until max|Δp|/max|p| ≤ 1.5e-2 (cap 8); then benches/time_to_solution.py prints steps,
+# wall time and the peers' error measures (front arrival, P1) side by side. Not a test: timing
+# on a shared machine is noisy. About 5 minutes on 2 cores.
+#
+#   benches/time_to_solution.sh [THREADS]     (default 2)
+# Environment: EISPH_TTS_OUT (default target/bench-tts), T_END (0.6).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+ROOT=$PWD
+OUT=$(mkdir -p "${EISPH_TTS_OUT:-target/bench-tts}" && readlink -f "${EISPH_TTS_OUT:-target/bench-tts}")
+NT=${1:-2}
+T_END=${T_END:-0.6}
+cargo build --release --quiet
+cp target/release/eisph "$OUT/eisph"
+base="$OUT/shipped.toml"
+sed -e "s|file = \"reference/|file = \"$ROOT/cases/reference/|" -e "s/^snapshots = .*/snapshots = false/" \
+    cases/peer_dam_break_3d.toml >"$base"
+sed -e 's/^cfl = .*/cfl = 0.3/' -e 's/^max_s = .*/max_s = 5.0e-3/' "$base" >"$OUT/cfl0.3.toml"
+sed -e 's/^sweeps = .*/sweeps = 8\nsweep_tolerance = 1.5e-2/' "$OUT/cfl0.3.toml" >"$OUT/cfl0.3_adaptive.toml"
+echo "== $(date -u +%FT%TZ) $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $NT threads; output in $OUT"
+for v in shipped cfl0.3 cfl0.3_adaptive; do
+    echo "-- $v, load $(cut -d' ' -f1 /proc/loadavg)"
+    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --out "$OUT/$v" | tail -n 1
+done
+PY=python3
+[ -x target/pyenv/bin/python ] && PY=target/pyenv/bin/python
+"$PY" benches/time_to_solution.py "$OUT/shipped" "$OUT/cfl0.3" "$OUT/cfl0.3_adaptive"
