@@ -75,6 +75,20 @@ fn hydrostatic_study_writes_csv_and_plot() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `dt_max` varies `time_step.max_s` of an adaptive scene: the dam break's first steps, at
+/// rest, take the cap (the CFL bound needs speed), so the capped variant's mean Δt is at most
+/// the cap and the other's clearly above it.
+#[test]
+fn dt_max_caps_the_adaptive_step() {
+    let out = study("cases/dam_break_2d.toml", "dx=0.0146,dt_max=2e-4,1e-3,end_time=0.05", "dtmax");
+    let rows = read_csv(&out.join("study.csv"));
+    assert_eq!(rows.len(), 2);
+    let mean_dt = |cap: &str| number(rows.iter().find(|r| r["dt_max"] == cap).expect("row"), "mean_dt_s");
+    assert!(mean_dt("2e-4") <= 2e-4 * (1.0 + 1e-9), "capped mean Δt {}", mean_dt("2e-4"));
+    assert!(mean_dt("1e-3") > 3e-4, "uncapped mean Δt {}", mean_dt("1e-3"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
 #[test]
 fn bad_vary_exits_2_before_running() {
     let out = std::env::temp_dir().join(format!("eisph-study-bad-{}", std::process::id()));
