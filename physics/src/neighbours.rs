@@ -198,7 +198,7 @@ pub struct BlockNeighbours {
     offsets: Vec<u32>,
     indices: Vec<u32>,
     /// Scratch of the rebuild, kept so that rebuilding allocates nothing once warm:
-    /// candidate indices and their positions (flattened, D per candidate).
+    /// candidate indices and their positions (axis by axis: all x, then all y, …).
     candidates: Vec<u32>,
     candidate_pos: Vec<f64>,
     /// The kept candidates of one particle, and its squared distances to all candidates.
@@ -323,8 +323,9 @@ impl BlockNeighbours {
 /// to `x`, in candidate order, and returns how many; `at` holds the candidates' positions
 /// axis by axis and `r2` is scratch of one per candidate. The squared distances are summed
 /// axis by axis over all candidates (a loop that vectorises, the same sum in the same
-/// order as per pair), then compacted with an unconditional store and a count that
-/// advances by the test, without a branch a random neighbourhood would mispredict.
+/// order as per pair), then compacted eight at a time: a mask of their tests, nothing
+/// more when it is empty, else an unconditional store per candidate and a count that
+/// advances by its bit — no branch per candidate for a random neighbourhood to mispredict.
 #[inline]
 fn within<const D: usize>(
     x: Vector<D>,
@@ -335,6 +336,9 @@ fn within<const D: usize>(
     kept: &mut [u32],
 ) -> usize {
     let n = candidates.len();
+    if n == 0 {
+        return 0;
+    }
     r2.fill(0.0);
     for (a, column) in at.chunks_exact(n).enumerate() {
         let xa = x[a];

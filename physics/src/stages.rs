@@ -518,8 +518,9 @@ pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
 }
 
 /// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
-/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below; zero for walls and dummies. `out.1`
-/// receives the normal speed the guard took away (0 where it did nothing).
+/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below; zero
+/// for walls and dummies. `out.1` receives the normal speed the guard took away (0 where it
+/// did nothing).
 ///
 /// Wall guard (no penetration of the wall face): a fluid particle whose new centre
 /// x + Δt u would come closer than dx/2 to the wall particle layer — behind the wall's

@@ -264,10 +264,10 @@ impl<const D: usize> Subdomain<D> {
         let n = self.grid.n_cells();
         let (cells, kind) = (&self.cells, &self.particles.kind);
         self.has_fluid.clear();
-        self.has_fluid.extend((0..n).map(|c| cells.range(c).any(|i| kind[i].is_water())));
+        self.has_fluid.par_extend((0..n).into_par_iter().map(|c| cells.range(c).any(|i| kind[i].is_water())));
         let (grid, has_fluid) = (&self.grid, &self.has_fluid);
         self.wet_cell.clear();
-        self.wet_cell.extend((0..n).map(|c| {
+        self.wet_cell.par_extend((0..n).into_par_iter().map(|c| {
             let mut wet = false;
             grid.for_each_adjacent(grid.coords(c), |a| wet |= has_fluid[a]);
             wet
@@ -316,13 +316,17 @@ impl<const D: usize> Subdomain<D> {
                 return i as u32;
             }
             let want = ps.parent[i];
-            let mut found = None;
-            grid.for_each_adjacent(grid.coords(cell_of[i] as usize), |c| {
-                if found.is_none() {
-                    let r = cells.range(c);
-                    if let Ok(k) = ps.id[r.clone()].binary_search(&want) {
-                        found = Some((r.start + k) as u32);
-                    }
+            let search = |c: usize| {
+                let r = cells.range(c);
+                ps.id[r.clone()].binary_search(&want).ok().map(|k| (r.start + k) as u32)
+            };
+            // the dummy's own cell first (the parent is often there), then the others; an id
+            // is stored once, so the order of the search does not change what it finds
+            let own = cell_of[i] as usize;
+            let mut found = search(own);
+            grid.for_each_adjacent(grid.coords(own), |c| {
+                if found.is_none() && c != own {
+                    found = search(c);
                 }
             });
             found.unwrap_or(i as u32)
