@@ -295,11 +295,8 @@ impl BlockNeighbours {
             });
             let n = candidates.len();
             at.clear();
-            at.resize(D * n, 0.0);
-            for (c, &j) in candidates.iter().enumerate() {
-                for a in 0..D {
-                    at[a * n + c] = pos[j as usize][a];
-                }
+            for a in 0..D {
+                at.extend(candidates.iter().map(|&j| pos[j as usize][a]));
             }
             kept.resize(n, 0);
             r2.resize(n, 0.0);
@@ -339,12 +336,19 @@ fn within<const D: usize>(
     if n == 0 {
         return 0;
     }
-    r2.fill(0.0);
     for (a, column) in at.chunks_exact(n).enumerate() {
         let xa = x[a];
-        for (r, &p) in r2.iter_mut().zip(column) {
-            let d = xa - p;
-            *r += d * d;
+        if a == 0 {
+            // the sum starts at the first axis: 0 + d² is d², bit for bit
+            for (r, &p) in r2.iter_mut().zip(column) {
+                let d = xa - p;
+                *r = d * d;
+            }
+        } else {
+            for (r, &p) in r2.iter_mut().zip(column) {
+                let d = xa - p;
+                *r += d * d;
+            }
         }
     }
     let mut len = 0;
