@@ -2,7 +2,7 @@
 run folder, with the error definitions of benches/peers_compare.py (the peers' table): front arrival at
 the obstacle's face against the measured P1 onset, P1 RMS / ρ0gH at 50 Hz over 0.3 s … the run's end,
 the P1 plateau mean against the measured one; beside them the run's steps, mean Δt, sweeps per step,
-wall time and µs per fluid particle-step from summary.json.
+wall time, µs per fluid particle-step and peak resident memory per particle from summary.json.
 
 usage: time_to_solution.py RUN_DIR...      (benches/time_to_solution.sh makes them)
 """
@@ -26,16 +26,17 @@ def row(d):
     sweeps = (s.get("eisph_sweeps") or {}).get("mean_per_step")
     return (os.path.basename(os.path.normpath(d)), s["steps"], s["simulated_time_s"] / max(s["steps"], 1), sweeps,
             s["wall_time_s"], s["parallel"]["threads_per_rank"] * s["parallel"]["ranks"],
-            s["us_per_fluid_particle_step"], d_arr, rms, bias, peak)
+            s["us_per_fluid_particle_step"], s.get("peak_memory_per_particle_bytes"), d_arr, rms, bias, peak)
 
 
 def main(dirs):
-    print("| run | steps | mean Δt [ms] | sweeps/step | wall [s] | threads | µs/fluid particle-step "
+    print("| run | steps | mean Δt [ms] | sweeps/step | wall [s] | threads | µs/fluid particle-step | peak B/particle "
           "| abs(front arrival − P1 onset) [ms] | P1 RMS / ρ0gH (50 Hz) | P1 plateau / measured − 1 | P1 peak [Pa] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for d in dirs:
-        name, steps, dt, sweeps, wall, nt, us, d_arr, rms, bias, peak = row(d)
+        name, steps, dt, sweeps, wall, nt, us, memory, d_arr, rms, bias, peak = row(d)
         print(f"| {name} | {steps} | {dt * 1e3:.3f} | {pc.fmt(sweeps, '.2f')} | {wall:.1f} | {nt} | {us:.3f} "
+              f"| {pc.fmt(memory, '.0f')} "
               f"| {pc.fmt(d_arr, '.1f')} | {pc.fmt(rms, '.3f')} | {pc.fmt(bias, '+.3f')} | {pc.fmt(peak, '.0f')} |")
 
 

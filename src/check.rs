@@ -275,10 +275,13 @@ fn lattice_neighbours(support: f64, dx: f64, dim: usize) -> usize {
     count
 }
 
-/// State (twice: the sort's spare copy), per-step scratch and the neighbour list.
+/// State (twice: the sort's spare copy), per-step scratch and the neighbour list. The
+/// scratch is the solver's (u*, the acceleration and the shift; the source term, the next
+/// sweep, p/ρ² and the wall guard's cut) and the subdomain's (cell, sort key, order, dummy
+/// link).
 fn bytes_per_particle<const D: usize>(neighbours: usize) -> usize {
     let state = 2 * Particles::<D>::BYTES_PER_PARTICLE;
-    let scratch = 2 * 8 * D + 2 * 8 + 4 * 4;
+    let scratch = 3 * 8 * D + 4 * 8 + 4 * 4;
     let lists = 4 * (neighbours + 1);
     state + scratch + lists
 }
