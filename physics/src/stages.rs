@@ -177,10 +177,10 @@ pub fn density_predict<const D: usize>(
                 vel_out[li] = vel[i];
             }
             Kind::Wall => {
-                let xi = pos[i];
                 let mut rho = self_term;
-                for &j in nb.of(li) {
-                    rho += c.mass * k.w((xi - pos[j as usize]).norm()); // [A12 eq. 9]
+                pairs.load(k, pos[i], nb.of(li), pos, true);
+                for &w in &pairs.w {
+                    rho += c.mass * w; // [A12 eq. 9]
                 }
                 // an idle wall particle (no list: no fluid near) stays at rest density
                 rho_out[li] = if nb.of(li).is_empty() { c.rho0 } else { rho };
@@ -260,11 +260,14 @@ pub fn mirror_acceleration<const D: usize>(
 /// pressures `p` (the previous sweep) [Adami et al. 2012, eq. 27], with each fluid
 /// particle's [`mirror_acceleration`] towards the wall in the wall's frame (velocity u*_w,
 /// gravity g − a_w); 0 when it has none.
+///
+/// The list's kernel is evaluated once ([`Pairs`]) for both the normal ([`wall_normal`]'s
+/// sum, from the boundary neighbours) and the extrapolation (from the water neighbours).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn extrapolated_wall_pressure<const D: usize>(
     c: &Constants,
-    nb: &BlockNeighbours,
+    (nb, pairs): (&BlockNeighbours, &mut Pairs<D>),
     li: usize,
     kind: &[Kind],
     pos: &[Vector<D>],
@@ -275,19 +278,32 @@ fn extrapolated_wall_pressure<const D: usize>(
 ) -> f64 {
     let iw = nb.range().start + li;
     let (xw, uw, g) = (pos[iw], m.vel_star[iw], g - m.acc(iw));
-    let into_wall = -wall_normal(c, nb, li, kind, pos);
+    let js = nb.of(li);
+    pairs.load(&c.kernel, xw, js, pos, true);
+    let mut away = Vector::ZERO;
+    for (n, &j) in js.iter().enumerate() {
+        if !kind[j as usize].is_water() {
+            away -= pairs.r[n] * pairs.f[n];
+        }
+    }
+    let into_wall = -unit(away);
     let (mut sum_w, mut sum_wp) = (0.0, 0.0);
-    for &j in nb.of(li) {
+    for (n, &j) in js.iter().enumerate() {
         let j = j as usize;
         if kind[j].is_water() {
-            let r = xw - pos[j];
-            let w = c.kernel.w(r.norm());
+            let (r, w) = (pairs.r[n], pairs.w[n]);
             let a = mirror_acceleration(c, into_wall, m.vel_star[j] - uw, g, dt);
             sum_w += w;
             sum_wp += w * (p[j] + c.rho0 * a.dot(r)); // [Adami 2012 eq. 27]
         }
     }
     if sum_w > 0.0 { c.clamp(sum_wp / sum_w) } else { 0.0 }
+}
+
+/// `v` scaled to unit length (zero stays zero).
+#[inline]
+fn unit<const D: usize>(v: Vector<D>) -> Vector<D> {
+    v * (1.0 / v.norm().max(f64::MIN_POSITIVE))
 }
 
 /// One Jacobi update from the neighbour sums [O17 eq. 6].
@@ -374,7 +390,7 @@ pub(crate) fn wall_normal<const D: usize>(
             n -= r * c.kernel.f(r.norm());
         }
     }
-    n * (1.0 / n.norm().max(f64::MIN_POSITIVE))
+    unit(n)
 }
 
 /// Stages 3 and 4 (first sweep) in one pass: B of fluid (and solved wall) particles, then
@@ -437,7 +453,7 @@ pub fn source_sweep<const D: usize>(
             }
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 source_out[li] = 0.0;
-                p_out[li] = extrapolated_wall_pressure(c, nb, li, kind, pos, p, &m, gravity, dt);
+                p_out[li] = extrapolated_wall_pressure(c, (nb, &mut pairs), li, kind, pos, p, &m, gravity, dt);
                 continue;
             }
             Kind::Wall => {
@@ -486,7 +502,7 @@ pub fn pressure_sweep<const D: usize>(
             Kind::Inlet => p[i],
             Kind::Fluid if c.free_surface(rho[i]) => 0.0,
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
-                extrapolated_wall_pressure(c, nb, li, kind, pos, p, &m, gravity, dt)
+                extrapolated_wall_pressure(c, (nb, &mut pairs), li, kind, pos, p, &m, gravity, dt)
             }
             _ => {
                 let xi = pos[i];
