@@ -76,93 +76,33 @@ impl Kernel {
     /// W(r).
     #[inline]
     pub fn w(&self, r: f64) -> f64 {
-        let q = r * self.inv_h;
-        if q >= 2.0 {
-            return 0.0;
-        }
-        match self.kind {
-            KernelKind::WendlandC2 => {
-                let t = 1.0 - 0.5 * q;
-                let t2 = t * t;
-                self.sigma * t2 * t2 * (2.0 * q + 1.0)
-            }
-            KernelKind::CubicSpline => {
-                if q < 1.0 {
-                    self.sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
-                } else {
-                    let t = 2.0 - q;
-                    self.sigma * 0.25 * t * t * t
-                }
-            }
-        }
+        self.at(r * self.inv_h).0
     }
 
     /// F(r) = W'(r)/r, so that ∇_i W_ij = F(r) r_ij. Non-positive on the support.
     #[inline]
     pub fn f(&self, r: f64) -> f64 {
-        let q = r * self.inv_h;
-        if q >= 2.0 {
-            return 0.0;
-        }
+        self.at(r * self.inv_h).1
+    }
+
+    /// (W, F) at q = r/h.
+    #[inline(always)]
+    fn at(&self, q: f64) -> (f64, f64) {
         match self.kind {
-            // d/dq[(1 − q/2)⁴(2q + 1)] = −5q (1 − q/2)³, so W'/r = −5 σ (1 − q/2)³ / h².
-            KernelKind::WendlandC2 => {
-                let t = 1.0 - 0.5 * q;
-                -5.0 * self.sigma_grad * t * t * t
-            }
-            KernelKind::CubicSpline => {
-                if q < 1.0 {
-                    self.sigma_grad * (-3.0 + 2.25 * q)
-                } else if q > 0.0 {
-                    let t = 2.0 - q;
-                    -0.75 * self.sigma_grad * t * t / q
-                } else {
-                    0.0
-                }
-            }
+            KernelKind::WendlandC2 => wendland(self.sigma, self.sigma_grad, q),
+            KernelKind::CubicSpline => cubic_spline(self.sigma, self.sigma_grad, q),
         }
     }
 
     /// W and F of a batch of squared distances: `w[n]` = W(√`r2[n]`) and `f[n]` =
-    /// F(√`r2[n]`), the same bits as [`Self::w`] and [`Self::f`] pair by pair, in loops
-    /// without branches (selects) that vectorise. `w` may be empty (F only).
+    /// F(√`r2[n]`), pair by pair what [`Self::w`] and [`Self::f`] give, with the kernel
+    /// chosen once for the batch so that the loop (selects, no branches) vectorises. `w` may
+    /// be empty (F only).
     pub fn batch(&self, r2: &[f64], w: &mut [f64], f: &mut [f64]) {
         let (sigma, sigma_grad, inv_h) = (self.sigma, self.sigma_grad, self.inv_h);
         match self.kind {
-            KernelKind::WendlandC2 => {
-                let wendland = |r2: f64| {
-                    let q = r2.sqrt() * inv_h;
-                    let t = 1.0 - 0.5 * q;
-                    let t2 = t * t;
-                    let inside = q < 2.0;
-                    let w = if inside { sigma * t2 * t2 * (2.0 * q + 1.0) } else { 0.0 };
-                    let f = if inside { -5.0 * sigma_grad * t * t * t } else { 0.0 };
-                    (w, f)
-                };
-                fill(r2, w, f, wendland);
-            }
-            KernelKind::CubicSpline => {
-                let cubic = |r2: f64| {
-                    let q = r2.sqrt() * inv_h;
-                    let t = 2.0 - q;
-                    let w = if q >= 2.0 {
-                        0.0
-                    } else if q < 1.0 {
-                        sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
-                    } else {
-                        sigma * 0.25 * t * t * t
-                    };
-                    let f = if q >= 2.0 {
-                        0.0
-                    } else if q < 1.0 {
-                        sigma_grad * (-3.0 + 2.25 * q)
-                    } else {
-                        -0.75 * sigma_grad * t * t / q
-                    };
-                    (w, f)
-                };
-                fill(r2, w, f, cubic);
-            }
+            KernelKind::WendlandC2 => fill(r2, w, f, |r2| wendland(sigma, sigma_grad, r2.sqrt() * inv_h)),
+            KernelKind::CubicSpline => fill(r2, w, f, |r2| cubic_spline(sigma, sigma_grad, r2.sqrt() * inv_h)),
         }
     }
 
@@ -170,6 +110,33 @@ impl Kernel {
     pub fn w0(&self) -> f64 {
         self.w(0.0)
     }
+}
+
+/// Wendland C2 (σ, σ/h² of the kernel) at q: W = σ (1 − q/2)⁴ (2q + 1) and, from
+/// d/dq[(1 − q/2)⁴(2q + 1)] = −5q (1 − q/2)³, F = W'/r = −5 σ (1 − q/2)³ / h²; both 0 from
+/// q = 2 on (selects, not branches, so that batches vectorise).
+#[inline(always)]
+fn wendland(sigma: f64, sigma_grad: f64, q: f64) -> (f64, f64) {
+    let t = 1.0 - 0.5 * q;
+    let t2 = t * t;
+    // `q >= 2` rather than `q < 2`, so that a NaN distance gives NaN, not a silent 0
+    let outside = q >= 2.0;
+    let w = if outside { 0.0 } else { sigma * t2 * t2 * (2.0 * q + 1.0) };
+    let f = if outside { 0.0 } else { -5.0 * sigma_grad * t * t * t };
+    (w, f)
+}
+
+/// The cubic spline at q: W = σ (1 − 3q²/2 + 3q³/4) below q = 1, σ (2 − q)³/4 below 2;
+/// F = σ/h² (−3 + 9q/4), then −3/4 σ/h² (2 − q)²/q; both 0 from q = 2 on.
+#[inline(always)]
+fn cubic_spline(sigma: f64, sigma_grad: f64, q: f64) -> (f64, f64) {
+    let t = 2.0 - q;
+    let (w, f) = if q < 1.0 {
+        (sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q), sigma_grad * (-3.0 + 2.25 * q))
+    } else {
+        (sigma * 0.25 * t * t * t, -0.75 * sigma_grad * t * t / q)
+    };
+    if q >= 2.0 { (0.0, 0.0) } else { (w, f) }
 }
 
 /// `(w[n], f[n]) = kernel(r2[n])`, or `f[n]` alone when `w` is empty.
@@ -240,6 +207,9 @@ mod tests {
                 k.batch(&r2, &mut w, &mut f);
                 let mut f_only = vec![0.0; r2.len()];
                 k.batch(&r2, &mut [], &mut f_only);
+                let mut nan = [0.0];
+                k.batch(&[f64::NAN], &mut [0.0], &mut nan);
+                prop_assert!(nan[0].is_nan() && k.w(f64::NAN).is_nan(), "a NaN distance must not read as out of reach");
                 for n in 0..r2.len() {
                     let r = r2[n].sqrt();
                     prop_assert_eq!(w[n].to_bits(), k.w(r).to_bits());

@@ -280,13 +280,8 @@ fn extrapolated_wall_pressure<const D: usize>(
     let (xw, uw, g) = (pos[iw], m.vel_star[iw], g - m.acc(iw));
     let js = nb.of(li);
     pairs.load(&c.kernel, xw, js, pos, true);
-    let mut away = Vector::ZERO;
-    for (n, &j) in js.iter().enumerate() {
-        if !kind[j as usize].is_water() {
-            away -= pairs.r[n] * pairs.f[n];
-        }
-    }
-    let into_wall = -unit(away);
+    let boundary = js.iter().enumerate().filter(|&(_, &j)| !kind[j as usize].is_water());
+    let into_wall = -away_from(boundary.map(|(n, _)| (pairs.r[n], pairs.f[n])));
     let (mut sum_w, mut sum_wp) = (0.0, 0.0);
     for (n, &j) in js.iter().enumerate() {
         let j = j as usize;
@@ -300,10 +295,15 @@ fn extrapolated_wall_pressure<const D: usize>(
     if sum_w > 0.0 { c.clamp(sum_wp / sum_w) } else { 0.0 }
 }
 
-/// `v` scaled to unit length (zero stays zero).
+/// −Σ ∇W = −Σ F r over the given pairs (r, F), at unit length (zero stays zero): away from
+/// those neighbours.
 #[inline]
-fn unit<const D: usize>(v: Vector<D>) -> Vector<D> {
-    v * (1.0 / v.norm().max(f64::MIN_POSITIVE))
+fn away_from<const D: usize>(pairs: impl Iterator<Item = (Vector<D>, f64)>) -> Vector<D> {
+    let mut n = Vector::ZERO;
+    for (r, f) in pairs {
+        n -= r * f;
+    }
+    n * (1.0 / n.norm().max(f64::MIN_POSITIVE))
 }
 
 /// One Jacobi update from the neighbour sums [O17 eq. 6].
@@ -382,15 +382,11 @@ pub(crate) fn wall_normal<const D: usize>(
     pos: &[Vector<D>],
 ) -> Vector<D> {
     let xi = pos[nb.range().start + li];
-    let mut n = Vector::ZERO;
-    for &j in nb.of(li) {
-        let j = j as usize;
-        if !kind[j].is_water() {
-            let r = xi - pos[j];
-            n -= r * c.kernel.f(r.norm());
-        }
-    }
-    unit(n)
+    let boundary = nb.of(li).iter().map(|&j| j as usize).filter(|&j| !kind[j].is_water());
+    away_from(boundary.map(|j| {
+        let r = xi - pos[j];
+        (r, c.kernel.f(r.norm()))
+    }))
 }
 
 /// Stages 3 and 4 (first sweep) in one pass: B of fluid (and solved wall) particles, then
