@@ -30,11 +30,18 @@ use eisph_decomposition::balance::{GridBalancer, Limits, imbalance};
 use eisph_runtime::CommStats;
 use eisph_runtime::pool::{pool_cpu_seconds, thread_cpu_seconds};
 use rayon::ThreadPool;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// A balancer as a checkpoint keeps it ([`Balancer::saved`]).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct BalancerState {
+    log: Vec<Window>,
+    faces: Option<GridBalancer>,
+}
+
 /// One rebalance window, as `balance.csv` writes it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Window {
     /// The step and simulated time at the window's end.
     pub step: u64,
@@ -101,6 +108,22 @@ impl Balancer {
             wall: 0.0,
             faces: root.then(|| GridBalancer::new(columns)),
             log: Vec::new(),
+        }
+    }
+
+    /// What a checkpoint keeps (rank 0's is the one that counts): the logged windows and
+    /// the faces' secant history.
+    pub fn saved(&self) -> BalancerState {
+        BalancerState { log: self.log.clone(), faces: self.faces.clone() }
+    }
+
+    /// Continues from a checkpoint's [`Self::saved`]: the log goes on; the faces' history
+    /// only if the run keeps the slice grid it was measured on (`same_grid`), and only on
+    /// rank 0. The window in progress at the checkpoint starts again.
+    pub fn resume(&mut self, state: BalancerState, same_grid: bool) {
+        self.log = state.log;
+        if same_grid && self.faces.is_some() {
+            self.faces = state.faces;
         }
     }
 

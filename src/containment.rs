@@ -18,13 +18,13 @@ use eisph_physics::boundary::SiteWalls;
 use eisph_physics::geometry::Aabb;
 use eisph_physics::{Kind, Params, Particles, Vector};
 use eisph_runtime::{Comm, CommError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::fmt;
 use std::sync::Arc;
 
 /// A wall face a fluid particle can be behind.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Face {
     /// The floor (vertical axis) or a side wall (`max`: the one on the axis's far side).
     Tank {
@@ -118,20 +118,19 @@ fn aabb<const D: usize>(min: &[f64], max: &[f64]) -> Aabb<D> {
 }
 
 /// A fluid particle through a wall.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Offender {
     pub id: u64,
     pub pos: Vec<f64>,
     /// Distance of its centre behind the face [m].
     pub depth_m: f64,
-    #[serde(skip)]
     pub face: Face,
     /// The face by name.
     pub wall: String,
 }
 
 /// What a survey of fluid particles found.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Survey {
     /// Fluid centres more than dx/2 behind a wall face.
     pub through: usize,
@@ -357,7 +356,7 @@ impl Survey {
 }
 
 /// The first step at which a fluid particle was through a wall.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FirstCrossing {
     pub step: u64,
     pub time_s: f64,
@@ -387,7 +386,7 @@ pub struct Containment {
 }
 
 /// A rank's running record of containment: its own ids, the combined figures.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Tracker {
     ever_through: BTreeSet<u64>,
     ever_outside: BTreeSet<u64>,
@@ -431,15 +430,7 @@ impl Tracker {
     /// The summary from every rank's [`Self::encode_ids`] (a particle that crossed on two
     /// ranks counts once).
     pub fn summary(&self, parts: &[Vec<u8>], dx: f64) -> Option<Containment> {
-        let (mut through, mut outside, mut over) =
-            (BTreeSet::<u64>::new(), BTreeSet::<u64>::new(), BTreeSet::<u64>::new());
-        for p in parts {
-            let v: Vec<u64> = p.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
-            let (n, m) = (*v.first()? as usize, *v.get(1)? as usize);
-            through.extend(v.get(2..2 + n)?);
-            outside.extend(v.get(2 + n..2 + n + m)?);
-            over.extend(v.get(2 + n + m..)?);
-        }
+        let (through, outside, over) = union_of_ids(parts)?;
         Some(Containment {
             fluid_through_walls: through.len(),
             fluid_through_walls_at_end: self.last.through,
@@ -451,6 +442,34 @@ impl Tracker {
             first_through_wall: self.first.clone(),
         })
     }
+
+    /// This tracker holding the ids of every rank's (`parts`, from [`Self::encode_ids`]):
+    /// what rank 0 keeps in a checkpoint, so that a run continued on any number of ranks
+    /// counts each particle once.
+    pub fn merged(&self, parts: &[Vec<u8>]) -> Option<Tracker> {
+        let (ever_through, ever_outside, ever_over) = union_of_ids(parts)?;
+        Some(Tracker { ever_through, ever_outside, ever_over, ..self.clone() })
+    }
+
+    /// A tracker continued from a checkpoint's [`Self::merged`] on rank 0; the other ranks
+    /// start with no ids of their own but the same combined figures.
+    pub fn resumed(saved: Tracker, root: bool) -> Tracker {
+        if root { saved } else { Tracker { ever_through: BTreeSet::new(), ever_outside: BTreeSet::new(), ever_over: BTreeSet::new(), ..saved } }
+    }
+}
+
+/// The ids through walls, outside the domain and over walls of every rank's
+/// [`Tracker::encode_ids`] (a particle that crossed on two ranks counts once).
+fn union_of_ids(parts: &[Vec<u8>]) -> Option<(BTreeSet<u64>, BTreeSet<u64>, BTreeSet<u64>)> {
+    let (mut through, mut outside, mut over) = (BTreeSet::new(), BTreeSet::new(), BTreeSet::new());
+    for p in parts {
+        let v: Vec<u64> = p.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
+        let (n, m) = (*v.first()? as usize, *v.get(1)? as usize);
+        through.extend(v.get(2..2 + n)?);
+        outside.extend(v.get(2 + n..2 + n + m)?);
+        over.extend(v.get(2 + n + m..)?);
+    }
+    Some((through, outside, over))
 }
 
 /// Every rank's containment survey combined in rank order, on every rank (a gather and a

@@ -13,6 +13,7 @@
 //! (writing files, printing) it decides by `run.rank()`.
 
 use crate::balance::Balancer;
+use crate::checkpoint::{self, CheckpointError, Policy, RunState};
 use crate::containment::Walls;
 use crate::gauges::GaugeError;
 use crate::output::OutputError;
@@ -26,6 +27,8 @@ use eisph_ranks::{Decomposed, Split, decompose, layout, modelled_cost, owned_par
 use eisph_runtime::pool::{Pinning, available_cores, worker_pool};
 use eisph_runtime::{Comm, CommError, CommStats, Trace};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use thiserror::Error;
@@ -46,6 +49,8 @@ pub enum RunError {
     Plot(#[from] crate::plot::PlotError),
     #[error("decomposition: {0}")]
     Decomposition(#[from] DecompositionError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
     #[error("{0}")]
     Options(String),
     #[error("internal error: {0}")]
@@ -92,6 +97,10 @@ pub struct RunConfig {
     /// (rank, factor): that rank's steps take `factor` times their own time (benchmarks:
     /// a slower node, or a rank sharing its cores).
     pub slow_rank: Option<(usize, f64)>,
+    /// Continue from the newest complete checkpoint in this output folder.
+    pub restart: Option<PathBuf>,
+    /// Write checkpoints into this output folder by this policy, and on SIGTERM/SIGINT.
+    pub checkpoints: Option<(PathBuf, Policy)>,
 }
 
 /// Particle counts by kind.
@@ -153,10 +162,39 @@ pub trait Observer<C: Comm + ?Sized, const D: usize> {
     }
     /// After each step, with its figures (summed and maximised over ranks).
     fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError>;
-    /// After the last step, when the loop ended without an error.
+    /// After the last step, when the loop ended without an error (also when a signal
+    /// ended it: [`Run::interrupted`]).
     fn finish(&mut self, _run: &mut Run<'_, C, D>) -> Result<(), RunError> {
         Ok(())
     }
+    /// The observer's name in a checkpoint; "" for one with nothing to keep.
+    fn key(&self) -> &'static str {
+        ""
+    }
+    /// Collective, at a checkpoint: what the observer needs to go on as if the run had not
+    /// stopped (rank 0's bytes are kept; an observer whose state is spread over the ranks
+    /// gathers it there).
+    fn save(&mut self, _run: &mut Run<'_, C, D>) -> Result<Vec<u8>, RunError> {
+        Ok(Vec::new())
+    }
+    /// Instead of [`Self::start`] in a run continued from a checkpoint, with what
+    /// [`Self::save`] returned on rank 0 (the same bytes on every rank; `None` if the
+    /// checkpoint has nothing under [`Self::key`]).
+    fn resume(&mut self, _run: &mut Run<'_, C, D>, _state: Option<&[u8]>) -> Result<(), RunError> {
+        Ok(())
+    }
+}
+
+/// An observer's state as CBOR (bit-exact floats, NaN included).
+pub fn encode_state<T: Serialize>(state: &T) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    ciborium::into_writer(state, &mut bytes).expect("an observer state serialises");
+    bytes
+}
+
+/// An observer's state from a checkpoint ([`encode_state`]).
+pub fn decode_state<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> Result<T, RunError> {
+    ciborium::from_reader(bytes).map_err(|e| RunError::Invariant(format!("checkpoint: the state of `{key}` does not decode: {e}")))
 }
 
 /// One rank's run: its subdomain's solver, its link to the other ranks, the scene's
@@ -189,6 +227,27 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     wall_reach: f64,
     /// What the open boundaries did over the run (all ranks).
     pub inflow: InflowTally,
+    /// Wall time of the run before this process took it over from a checkpoint [s].
+    pub wall_before: f64,
+    /// The signal that ended the loop (after a checkpoint), if one did.
+    pub interrupted: Option<i32>,
+    /// The newest checkpoint this run wrote (rank 0).
+    pub last_checkpoint: Option<PathBuf>,
+    /// The step the run continued from, if it was restarted.
+    pub restarted_at: Option<u64>,
+    checkpoints: Option<Checkpointing>,
+    /// Observer states of the checkpoint this run continues from, until the loop starts.
+    resumed: Option<BTreeMap<String, Vec<u8>>>,
+    /// The start of this process's part of the run.
+    segment_start: Instant,
+}
+
+/// Where and when a run checkpoints.
+struct Checkpointing {
+    out: PathBuf,
+    policy: Policy,
+    last: Instant,
+    scene: serde_json::Value,
 }
 
 impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
@@ -218,20 +277,67 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 split.ranks()
             )));
         }
-        let built = setup::build::<D>(scene)?;
-        let counts = Counts::of(built.particles.count_by_kind());
+        let mut built = setup::build::<D>(scene)?;
+        let loaded = match &cfg.restart {
+            Some(out) => {
+                let l = checkpoint::load::<D>(out)?;
+                let want = checkpoint::scene_key(scene);
+                if let Some(key) = checkpoint::first_difference(&l.state.scene, &want) {
+                    return Err(CheckpointError::Mismatch {
+                        dir: out.clone(),
+                        why: format!(
+                            "the scene differs at `{key}` (only the end time may change between a run and its restart)"
+                        ),
+                    }
+                    .into());
+                }
+                Some(l)
+            }
+            None => None,
+        };
+        if let Some(l) = &loaded {
+            // the checkpoint's particles replace the initial ones
+            built.particles = l.particles.clone();
+        }
+        let counts = match &loaded {
+            Some(l) => Counts::of(l.state.counts),
+            None => Counts::of(built.particles.count_by_kind()),
+        };
         let support = built.params.kernel(D).support();
         let reach = support / built.params.dx;
         let domain = built.domain;
         let global = built.grid();
         let wall_reach = built.wall_reach(0.0);
-        let slices = decompose(&built.particles, &global, split)?;
+        // a restart on the same split keeps the faces the run had; otherwise cut afresh
+        let kept = loaded.as_ref().and_then(|l| {
+            let s = &l.state;
+            (s.split == (split.columns, split.pieces))
+                .then(|| SliceGrid::from_cuts(global.dims(), s.x_cuts.clone(), s.y_cuts.clone()).ok())
+                .flatten()
+        });
+        let same_grid = kept.is_some();
+        let slices = match kept {
+            Some(g) => g,
+            None => decompose(&built.particles, &global, split)?,
+        };
         let mine = owned_part(&built.particles, &global, &slices, rank);
         let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
-        let (wall_set, growth) = (built.walls, built.growth);
+        let (wall_set, mut growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);
         solver.set_inflow(built.inflow);
         solver.set_moving_walls(wall_set.moving());
+        if let Some(l) = &loaded {
+            let mismatch = |why: String| CheckpointError::Mismatch { dir: cfg.restart.clone().unwrap_or_default(), why };
+            solver.restore_state(&l.state.solver).map_err(|e| mismatch(e.to_string()))?;
+            let fits = match (growth.as_mut(), &l.state.tiles) {
+                (Some(g), Some(bits)) => g.resume(bits),
+                (None, None) => true,
+                _ => false,
+            };
+            if !fits {
+                return Err(mismatch("its lazy-wall tiles do not fit the scene's walls".into()).into());
+            }
+        }
         let (grid, border) = layout(&global, &slices.plan(rank));
         solver.sub.set_layout(grid, border);
         let in_process = comm.backend() == "in-process";
@@ -252,7 +358,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         }
         let par = scene.parallel.unwrap_or_default();
         let slow = cfg.slow_rank.filter(|&(r, _)| r == rank).map_or(1.0, |(_, f)| f);
-        let balancer = Balancer::new(
+        let mut balancer = Balancer::new(
             cfg.balance.unwrap_or(par.balance),
             cfg.rebalance_every.unwrap_or(par.rebalance_every),
             split.columns,
@@ -268,7 +374,13 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let mut ex = Decomposed::new(comm, slices, global);
         solver.prepare(&mut ex)?;
         ex.comm().take_stats();
-        Ok(Self {
+        let checkpoints = cfg.checkpoints.as_ref().map(|(out, policy)| Checkpointing {
+            out: out.clone(),
+            policy: *policy,
+            last: Instant::now(),
+            scene: checkpoint::scene_key(scene),
+        });
+        let mut run = Self {
             solver,
             ex,
             domain,
@@ -279,13 +391,30 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             trace,
             traffic: CommStats::default(),
             step_seconds: 0.0,
-            balancer,
+            balancer: Balancer::new(Balance::None, 1, 1, false, 1.0, false),
             full_neighbourhood,
             wall_set,
             growth,
             wall_reach,
             inflow: InflowTally::default(),
-        })
+            wall_before: 0.0,
+            interrupted: None,
+            last_checkpoint: None,
+            restarted_at: None,
+            checkpoints,
+            resumed: None,
+            segment_start: Instant::now(),
+        };
+        if let Some(l) = loaded {
+            let s = l.state;
+            balancer.resume(s.balancer, same_grid);
+            (run.inflow, run.traffic, run.step_seconds, run.wall_before) =
+                (s.inflow, s.traffic, s.step_seconds, s.wall_seconds);
+            run.restarted_at = Some(l.entry.step);
+            run.resumed = Some(s.observers);
+        }
+        run.balancer = balancer;
+        Ok(run)
     }
 
     /// Lazy walls: the tiles made so far and the tiles of the whole wall set.
@@ -376,8 +505,19 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
     /// every step. A solver failure is the same error on every rank ([`SolverError`]'s
     /// non-finite particle, chosen by lowest id when several ranks have one).
     pub fn advance_until(&mut self, stop: Stop, observers: &mut [&mut dyn Observer<C, D>]) -> Result<(), RunError> {
-        for o in observers.iter_mut() {
-            o.start(self)?;
+        self.segment_start = Instant::now();
+        match self.resumed.take() {
+            Some(states) => {
+                for o in observers.iter_mut() {
+                    let state = states.get(o.key()).map(Vec::as_slice);
+                    o.resume(self, state)?;
+                }
+            }
+            None => {
+                for o in observers.iter_mut() {
+                    o.start(self)?;
+                }
+            }
         }
         while !stop.reached(&self.solver) {
             let stats = self.step()?;
@@ -389,14 +529,98 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             for o in observers.iter_mut() {
                 stopped |= o.after_step(self, &stats)? == Control::Stop;
             }
+            let (signal, due) = self.checkpoint_due()?;
+            if due || signal.is_some() {
+                self.checkpoint(observers)?;
+            }
             let s = self.ex.comm().take_stats();
             self.traffic.add(s);
+            if signal.is_some() {
+                self.interrupted = signal;
+                break;
+            }
             if stopped {
                 break;
             }
         }
         for o in observers.iter_mut() {
             o.finish(self)?;
+        }
+        Ok(())
+    }
+
+    /// After a step, the same answer on every rank: the signal received by any rank, and
+    /// whether a checkpoint is due (by steps, or by rank 0's wall clock).
+    fn checkpoint_due(&mut self) -> Result<(Option<i32>, bool), RunError> {
+        let Some(c) = &self.checkpoints else { return Ok((None, false)) };
+        let steps = self.solver.steps();
+        let by_steps = c.policy.every_steps.is_some_and(|n| n > 0 && steps % n == 0);
+        let by_clock = c.policy.interval_s.is_some_and(|s| s > 0.0 && c.last.elapsed().as_secs_f64() >= s);
+        let signal = crate::signals::received();
+        if self.ranks() == 1 {
+            return Ok((signal, by_steps || by_clock));
+        }
+        // rank 0's clock decides; a signal seen by any rank stops all at the same step
+        let root = self.rank() == 0;
+        let mut flags = [signal.map_or(0.0, f64::from), f64::from(u8::from(root && by_clock))];
+        self.ex.comm().max(&mut flags)?;
+        let signal = (flags[0] > 0.0).then_some(flags[0] as i32);
+        Ok((signal, by_steps || flags[1] > 0.0))
+    }
+
+    /// Collective: writes a checkpoint of the state after the last step (module
+    /// [`checkpoint`]): every rank its particles, rank 0 the run's state with every
+    /// observer's, then the manifest that makes it the newest.
+    pub fn checkpoint(&mut self, observers: &mut [&mut dyn Observer<C, D>]) -> Result<(), RunError> {
+        let Some(c) = &self.checkpoints else { return Ok(()) };
+        let (out, scene) = (c.out.clone(), c.scene.clone());
+        let mut states = BTreeMap::new();
+        for o in observers.iter_mut() {
+            let key = o.key();
+            if !key.is_empty() {
+                states.insert(key.to_string(), o.save(self)?);
+            }
+        }
+        let (step, time) = (self.solver.steps(), self.solver.time());
+        let (rank, size) = (self.rank(), self.ranks());
+        let folder = checkpoint::folder_of(&out, step);
+        let n = self.solver.sub.n_owned();
+        let bytes = checkpoint::encode_particles(self.solver.particles(), n, rank);
+        let mine = checkpoint::write_file(&folder, &checkpoint::rank_file(rank), &bytes)?;
+        drop(bytes);
+        let encoded = serde_json::to_vec(&mine).map_err(|e| RunError::Invariant(format!("checkpoint: {e}")))?;
+        if let Some(parts) = self.ex.comm().gather(encoded)? {
+            let mut files = Vec::with_capacity(size + 1);
+            for p in &parts {
+                files.push(
+                    serde_json::from_slice::<checkpoint::FileEntry>(p)
+                        .map_err(|e| RunError::Invariant(format!("checkpoint: bad file message: {e}")))?,
+                );
+            }
+            let slices = self.ex.slices();
+            let state = RunState {
+                scene,
+                dimension: D,
+                solver: self.solver.state(),
+                counts: [self.counts.fluid, self.counts.wall, self.counts.dummy, self.counts.inlet],
+                inflow: self.inflow,
+                traffic: self.traffic,
+                step_seconds: self.step_seconds,
+                wall_seconds: self.wall_before + self.segment_start.elapsed().as_secs_f64(),
+                tiles: self.growth.as_ref().map(|g| g.made_bits().to_vec()),
+                split: (self.split.columns, self.split.pieces),
+                x_cuts: slices.x_cuts().to_vec(),
+                y_cuts: (0..slices.columns()).map(|k| slices.y_cuts(k).to_vec()).collect(),
+                balancer: self.balancer.saved(),
+                observers: states,
+            };
+            files.push(checkpoint::write_file(&folder, checkpoint::state_file(), &checkpoint::encode_state(&state))?);
+            let name = folder.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+            checkpoint::commit(&out, checkpoint::Entry { folder: name, step, time_s: time, ranks: size, files })?;
+            self.last_checkpoint = Some(folder);
+        }
+        if let Some(c) = self.checkpoints.as_mut() {
+            c.last = Instant::now();
         }
         Ok(())
     }

@@ -126,12 +126,23 @@ fn axes(d: usize) -> &'static [&'static str] {
     if d == 2 { &["x", "z"] } else { &["x", "y", "z"] }
 }
 
+/// What a checkpoint keeps of the gauges: every row so far, and each gauge's running peak
+/// (run-up) and largest depths (inundation).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct GaugeState {
+    rows: Vec<(f64, Vec<f64>)>,
+    peaks: Vec<f64>,
+    max_depth: Vec<Vec<f64>>,
+}
+
 /// The gauges of a run and their recorded series.
 pub struct Gauges<const D: usize> {
     probes: Vec<Probe<D>>,
     z_range: (f64, f64),
     /// (time, every column's value, in [`Gauges::columns`] order).
     rows: Vec<(f64, Vec<f64>)>,
+    /// Rows already in `gauges.csv` ([`Gauges::append_csv`]).
+    csv_rows: usize,
     scene_dir: PathBuf,
     rho0: f64,
     gravity: f64,
@@ -163,6 +174,7 @@ impl<const D: usize> Gauges<D> {
             probes,
             z_range: (domain.lo.z(), domain.hi.z()),
             rows: Vec::new(),
+            csv_rows: 0,
             scene_dir: scene.resolve(Path::new("")),
             rho0: scene.fluid.density_kg_m3,
             gravity: scene.fluid.gravity_m_s2,
@@ -343,15 +355,74 @@ impl<const D: usize> Gauges<D> {
             let _ = write!(text, ",{c}");
         }
         text.push('\n');
-        for (t, v) in &self.rows {
+        self.rows_as_csv(0, &mut text);
+        write_atomic(&out.join("gauges.csv"), text.as_bytes())?;
+        Ok(())
+    }
+
+    fn rows_as_csv(&self, from: usize, text: &mut String) {
+        for (t, v) in &self.rows[from..] {
             let _ = write!(text, "{t:.9}");
             for x in v {
                 let _ = write!(text, ",{x:.9e}");
             }
             text.push('\n');
         }
-        write_atomic(&out.join("gauges.csv"), text.as_bytes())?;
+    }
+
+    /// Appends the rows recorded since the last call to `out/gauges.csv` (the first call
+    /// writes the file whole, header included): a long run does not rewrite its series at
+    /// every sample. A process killed mid-append can leave a cut last line; a restart
+    /// writes the file again from the checkpoint's rows ([`Self::resume`]).
+    pub fn append_csv(&mut self, out: &Path) -> Result<(), GaugeError> {
+        if self.csv_rows == 0 {
+            self.write_csv(out)?;
+            self.csv_rows = self.rows.len();
+            return Ok(());
+        }
+        let mut text = String::new();
+        self.rows_as_csv(self.csv_rows, &mut text);
+        let path = out.join("gauges.csv");
+        let io = |source| crate::output::OutputError::Io { path: path.clone(), source };
+        let mut f = std::fs::OpenOptions::new().append(true).open(&path).map_err(io)?;
+        std::io::Write::write_all(&mut f, text.as_bytes()).map_err(io)?;
+        self.csv_rows = self.rows.len();
         Ok(())
+    }
+
+    /// The series and running extremes, for a checkpoint.
+    pub fn saved(&self) -> GaugeState {
+        GaugeState {
+            rows: self.rows.clone(),
+            peaks: self.probes.iter().map(|p| p.peak).collect(),
+            max_depth: self.probes.iter().map(|p| p.max_depth.clone()).collect(),
+        }
+    }
+
+    /// Continues from a checkpoint's [`Self::saved`] (false if it has other gauges); with
+    /// `out`, `gauges.csv` is written again with the checkpoint's rows, dropping any the
+    /// killed run appended after it.
+    pub fn resume(&mut self, state: GaugeState, out: Option<&Path>) -> Result<bool, GaugeError> {
+        let n = self.probes.len();
+        let widths = self.columns().len();
+        let fits = state.peaks.len() == n
+            && state.max_depth.iter().zip(&self.probes).all(|(m, p)| m.len() == p.max_depth.len())
+            && state.max_depth.len() == n
+            && state.rows.iter().all(|(_, v)| v.len() == widths);
+        if !fits {
+            return Ok(false);
+        }
+        for ((p, peak), depth) in self.probes.iter_mut().zip(state.peaks).zip(state.max_depth) {
+            (p.peak, p.max_depth) = (peak, depth);
+        }
+        self.rows = state.rows;
+        if let Some(out) = out
+            && !self.rows.is_empty()
+        {
+            self.write_csv(out)?;
+        }
+        self.csv_rows = self.rows.len();
+        Ok(true)
     }
 
     /// One PNG per gauge in `out/plots`, every column of the gauge a line, with its

@@ -5,6 +5,7 @@
 
 pub mod balance;
 pub mod check;
+pub mod checkpoint;
 pub mod containment;
 pub mod driver;
 pub mod gauges;
@@ -17,5 +18,6 @@ pub mod reference;
 pub mod run;
 pub mod scene;
 pub mod setup;
+pub mod signals;
 pub mod stress;
 pub mod study;

@@ -69,6 +69,22 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Continue the run whose output folder is DIR from its newest complete checkpoint
+        /// (on any number of ranks); the output goes on in DIR.
+        #[arg(long, value_name = "DIR")]
+        restart: Option<PathBuf>,
+        /// Clear what an earlier run wrote in the output folder (a non-empty one is refused
+        /// otherwise).
+        #[arg(long, conflicts_with = "restart")]
+        overwrite: bool,
+        /// Write a checkpoint every N steps (besides every --checkpoint-interval and on
+        /// SIGTERM/SIGINT).
+        #[arg(long, value_name = "N")]
+        checkpoint_every: Option<u64>,
+        /// Write a checkpoint every SECONDS of wall-clock time; 0: only on SIGTERM/SIGINT
+        /// and by --checkpoint-every.
+        #[arg(long, value_name = "SECONDS", default_value_t = 3600.0)]
+        checkpoint_interval: f64,
     },
     /// Run a grid of scene variants and write study.csv and pareto.png (error against run time).
     Study {
@@ -170,10 +186,19 @@ enum Command {
 /// Exit code for a user's mistake in the input.
 const BAD_INPUT: u8 = 2;
 
+/// A run a signal ended after its checkpoint: the exit code is the shell's for the signal
+/// (128 + its number), so a batch script sees the run did not finish.
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted")]
+struct Interrupted(u8);
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
+            ExitCode::from(e.downcast_ref::<Interrupted>().map_or(1, |i| i.0))
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             let bad_input = e.downcast_ref::<eisph::scene::SceneError>().is_some()
@@ -191,7 +216,8 @@ fn main() -> ExitCode {
                 || matches!(
                     e.downcast_ref::<RunError>(),
                     Some(RunError::Setup(_) | RunError::Options(_) | RunError::Decomposition(_))
-                );
+                )
+                || matches!(e.downcast_ref::<RunError>(), Some(RunError::Checkpoint(c)) if c.bad_input());
             ExitCode::from(if bad_input { BAD_INPUT } else { 1 })
         }
     }
@@ -240,8 +266,31 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             rebalance_every,
             slow_rank,
             quiet,
+            restart,
+            overwrite,
+            checkpoint_every,
+            checkpoint_interval,
         } => {
             let scene = Scene::load(&scene)?;
+            if checkpoint_every == Some(0) {
+                return Err(check::CheckError::new("--checkpoint-every", "must be at least 1 step").into());
+            }
+            if !(checkpoint_interval.is_finite() && checkpoint_interval >= 0.0) {
+                return Err(check::CheckError::new(
+                    "--checkpoint-interval",
+                    format!("must be a number of seconds ≥ 0, not {checkpoint_interval}"),
+                )
+                .into());
+            }
+            if let (Some(r), Some(o)) = (&restart, &out)
+                && r != o
+            {
+                return Err(check::CheckError::new(
+                    "--out",
+                    format!("a restart goes on in the folder it continues ({}), not in {}", r.display(), o.display()),
+                )
+                .into());
+            }
             positive("--end-time", end_time)?;
             at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
             if rebalance_every == Some(0) {
@@ -259,7 +308,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 )
                 .into());
             }
-            let out = out.unwrap_or_else(|| {
+            let out = out.or(restart.clone()).unwrap_or_else(|| {
                 PathBuf::from("out")
                     .join(scene.path.file_stem().map(|s| s.to_os_string()).unwrap_or_else(|| "run".into()))
             });
@@ -277,8 +326,27 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 balance,
                 rebalance_every,
                 slow_rank,
+                restart: restart.is_some(),
+                overwrite,
+                checkpoint: eisph::checkpoint::Policy {
+                    every_steps: checkpoint_every,
+                    interval_s: (checkpoint_interval > 0.0).then_some(checkpoint_interval),
+                },
             };
+            eisph::signals::install();
             let Some(summary) = run(&scene, &opts)? else { return Ok(()) };
+            if let Some(signal) = &summary.interrupted {
+                let at = summary.last_checkpoint.as_ref().map_or(String::new(), |c| format!(" in {}", c.display()));
+                eprintln!(
+                    "{signal}: stopped at step {} (t = {:.6} s) after a checkpoint{at}; summary.json in {}. Continue with: eisph run {} --restart {}",
+                    summary.steps,
+                    summary.simulated_time_s,
+                    out.display(),
+                    summary.scene,
+                    out.display()
+                );
+                return Err(Interrupted(if signal == "SIGINT" { 130 } else { 143 }).into());
+            }
             for w in check::warnings(&scene) {
                 eprintln!("warning: {w}");
             }

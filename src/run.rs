@@ -10,9 +10,12 @@
 
 use crate::balance::{self, BalanceReport, Balancer, Window};
 use crate::containment::{Containment, Tracker, combine_surveys};
-use crate::driver::{Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
-use crate::gauges::{Gauges, LocalPart};
-use crate::output::{OutputError, SnapshotWriter, write_atomic};
+use crate::driver::{
+    Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, decode_state, encode_state, gather_particles,
+    on_ranks,
+};
+use crate::gauges::{GaugeState, Gauges, LocalPart};
+use crate::output::{OutputError, SnapshotIndex, SnapshotWriter, write_atomic};
 use crate::plot::{Figure, Series, write_panels};
 use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
@@ -21,7 +24,7 @@ use eisph_ranks::Split;
 use eisph_runtime::trace::{Overlap, overlap, write_chrome_trace};
 use eisph_runtime::{Comm, Event};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -51,6 +54,12 @@ pub struct RunOptions {
     pub rebalance_every: Option<u64>,
     /// (rank, factor): that rank's steps take `factor` times their time (benchmarks).
     pub slow_rank: Option<(usize, f64)>,
+    /// Continue from the newest complete checkpoint in `out`.
+    pub restart: bool,
+    /// When to checkpoint (besides on SIGTERM/SIGINT).
+    pub checkpoint: crate::checkpoint::Policy,
+    /// Clear what an earlier run wrote in `out` (else a non-empty `out` is refused).
+    pub overwrite: bool,
 }
 
 impl RunOptions {
@@ -65,6 +74,8 @@ impl RunOptions {
             balance: self.balance,
             rebalance_every: self.rebalance_every,
             slow_rank: self.slow_rank,
+            restart: self.restart.then(|| self.out.clone()),
+            checkpoints: Some((self.out.clone(), self.checkpoint)),
         }
     }
 }
@@ -118,6 +129,11 @@ pub struct Summary {
     pub peak_memory_bytes: Option<u64>,
     pub peak_memory_per_particle_bytes: Option<f64>,
     pub snapshots: usize,
+    /// The signal that ended the run early (after a checkpoint), if one did.
+    pub interrupted: Option<String>,
+    /// The step the run was continued from (`--restart`), and the newest checkpoint.
+    pub restarted_from_step: Option<u64>,
+    pub last_checkpoint: Option<PathBuf>,
     pub last_dt_s: f64,
     /// ISPH: mean Krylov iterations per step and the last solve's relative residual.
     pub isph_iterations_per_step: Option<f64>,
@@ -201,7 +217,84 @@ pub fn peak_memory_bytes() -> Option<u64> {
 /// Runs a scene to its end: under MPI if launched by `mpirun` (feature `mpi`), else on
 /// `opts.ranks` in-process ranks. Returns rank 0's summary (`None` on other MPI ranks).
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
+    check_out(opts)?;
     on_ranks(opts.ranks, &RunJob { scene, opts })
+}
+
+/// Whether `name`, in an output folder, is something `eisph run` writes there.
+fn written_by_eisph(name: &str) -> bool {
+    const NAMES: [&str; 9] = [
+        "snapshots",
+        crate::checkpoint::FOLDER,
+        "plots",
+        "eisph.xdmf",
+        "gauges.csv",
+        "summary.json",
+        "balance.csv",
+        "walls.csv",
+        "eisph.xdmf.tmp",
+    ];
+    NAMES.contains(&name)
+        || name.ends_with(".tmp")
+        || (name.starts_with("inundation_") && (name.ends_with(".asc") || name.ends_with(".png")))
+}
+
+/// Before anything is built or written: a fresh run refuses an output folder that holds
+/// anything (an earlier run's results would mix with its own) unless `--overwrite`; a
+/// restart needs the folder of the run it continues.
+fn check_out(opts: &RunOptions) -> Result<(), RunError> {
+    let out = &opts.out;
+    let entries: Vec<String> = match std::fs::read_dir(out) {
+        Ok(rd) => rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect(),
+        Err(_) if !out.exists() => Vec::new(),
+        Err(e) => return Err(RunError::Options(format!("--out {}: {e}", out.display()))),
+    };
+    if opts.restart {
+        if !out.join(crate::checkpoint::FOLDER).is_dir() {
+            return Err(RunError::Options(format!(
+                "--restart {}: no {}/ folder there — restart from the output folder of the run to continue",
+                out.display(),
+                crate::checkpoint::FOLDER
+            )));
+        }
+        return Ok(());
+    }
+    if entries.is_empty() || opts.overwrite {
+        return Ok(());
+    }
+    let mut shown: Vec<&str> = entries.iter().map(String::as_str).take(4).collect();
+    shown.sort_unstable();
+    Err(RunError::Options(format!(
+        "--out {}: the folder is not empty ({}{}); pass --overwrite to clear an earlier run's output there, or --restart {} to continue it",
+        out.display(),
+        shown.join(", "),
+        if entries.len() > shown.len() { ", …" } else { "" },
+        out.display()
+    )))
+}
+
+/// Rank 0, at the start of a run: `--overwrite` removes what an earlier run wrote in
+/// `out` (and nothing else); a restart removes the leftovers of the killed run (`*.tmp`
+/// files, checkpoints no manifest names).
+fn prepare_out(opts: &RunOptions) -> Result<(), RunError> {
+    let out = &opts.out;
+    let io = |source| OutputError::Io { path: out.clone(), source };
+    if opts.restart {
+        crate::checkpoint::clean(out);
+        for dir in [out.clone(), out.join("snapshots"), out.join("plots")] {
+            crate::checkpoint::remove_tmp(&dir);
+        }
+    } else if opts.overwrite && out.is_dir() {
+        for e in std::fs::read_dir(out).map_err(io)?.flatten() {
+            if written_by_eisph(&e.file_name().to_string_lossy()) {
+                let path = e.path();
+                let removed = if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+                removed.map_err(|source| OutputError::Io { path, source })?;
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(io)?;
+    Ok(())
 }
 
 struct RunJob<'a> {
@@ -280,13 +373,47 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {
         Ok(Control::Continue)
     }
 
-    /// The final state is always written.
+    /// The final state is always written — unless a signal ended the run: then the
+    /// checkpoint holds it, and the continued run writes what an uninterrupted one would.
     fn finish(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
-        if self.last_step != Some(run.solver.steps()) {
+        if self.last_step != Some(run.solver.steps()) && run.interrupted.is_none() {
             self.write(run)?;
         }
         Ok(())
     }
+
+    fn key(&self) -> &'static str {
+        "snapshots"
+    }
+
+    fn save(&mut self, _: &mut Run<'_, C, D>) -> Result<Vec<u8>, RunError> {
+        let index = self.writer.as_ref().map(SnapshotWriter::index).unwrap_or_default();
+        Ok(encode_state(&SnapshotState {
+            schedule: self.schedule.clone(),
+            last_step: self.last_step,
+            written: self.written,
+            index,
+        }))
+    }
+
+    fn resume(&mut self, _: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
+        let Some(bytes) = state else { return Ok(()) };
+        let s: SnapshotState = decode_state(Observer::<C, D>::key(self), bytes)?;
+        (self.schedule, self.last_step, self.written) = (s.schedule, s.last_step, s.written);
+        if let Some(w) = self.writer.as_mut() {
+            w.resume(s.index)?;
+        }
+        Ok(())
+    }
+}
+
+/// What a checkpoint keeps of [`Snapshots`].
+#[derive(Serialize, Deserialize)]
+struct SnapshotState {
+    schedule: Schedule,
+    last_step: Option<u64>,
+    written: usize,
+    index: SnapshotIndex,
 }
 
 /// The scene's gauges at every gauge interval: each rank's samples gathered on rank 0,
@@ -324,7 +451,7 @@ impl<'a, const D: usize> GaugeSampler<'a, D> {
             let s = &run.solver;
             self.gauges.record(s.time(), parts, s.constants(), s.params().dx);
             if let Some(out) = self.out {
-                self.gauges.write_csv(out)?;
+                self.gauges.append_csv(out)?;
             }
         }
         Ok(())
@@ -342,6 +469,25 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for GaugeSampler<'_, D> {
         }
         Ok(Control::Continue)
     }
+
+    fn key(&self) -> &'static str {
+        "gauges"
+    }
+
+    fn save(&mut self, _: &mut Run<'_, C, D>) -> Result<Vec<u8>, RunError> {
+        Ok(encode_state(&(self.schedule.clone(), self.gauges.saved())))
+    }
+
+    /// Rank 0 records the series; it takes them back and writes `gauges.csv` again.
+    fn resume(&mut self, run: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
+        let Some(bytes) = state else { return Ok(()) };
+        let (schedule, saved): (Schedule, GaugeState) = decode_state("gauges", bytes)?;
+        self.schedule = schedule;
+        if run.rank() == 0 && !self.gauges.resume(saved, self.out)? {
+            return Err(RunError::Invariant("checkpoint: its gauges are not the scene's".into()));
+        }
+        Ok(())
+    }
 }
 
 /// The progress bar of rank 0 (hidden elsewhere and with `--quiet`).
@@ -350,12 +496,14 @@ pub struct Progress {
     started: Instant,
     last_draw: Instant,
     particles: usize,
+    /// Steps of the run before this process continued it (the rate counts this one's).
+    steps_before: u64,
 }
 
 impl Progress {
     pub fn new(enabled: bool, end: f64, particles: usize) -> Self {
         let now = Instant::now();
-        Self { bar: progress_bar(enabled, end, particles), started: now, last_draw: now, particles }
+        Self { bar: progress_bar(enabled, end, particles), started: now, last_draw: now, particles, steps_before: 0 }
     }
 }
 
@@ -368,13 +516,19 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Progress {
     fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
         if !self.bar.is_hidden() && self.last_draw.elapsed() > Duration::from_millis(200) {
             self.last_draw = Instant::now();
-            update_bar(&self.bar, &run.solver, self.started, self.particles);
+            update_bar(&self.bar, &run.solver, self.started, self.steps_before, self.particles);
         }
         Ok(Control::Continue)
     }
 
     fn finish(&mut self, _: &mut Run<'_, C, D>) -> Result<(), RunError> {
         self.bar.finish_and_clear();
+        Ok(())
+    }
+
+    fn resume(&mut self, run: &mut Run<'_, C, D>, _: Option<&[u8]>) -> Result<(), RunError> {
+        self.started = Instant::now();
+        self.steps_before = run.solver.steps();
         Ok(())
     }
 }
@@ -418,6 +572,21 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for WallLog {
     fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
         self.record(run);
         Ok(Control::Continue)
+    }
+
+    fn key(&self) -> &'static str {
+        "walls"
+    }
+
+    fn save(&mut self, _: &mut Run<'_, C, D>) -> Result<Vec<u8>, RunError> {
+        Ok(encode_state(&self.rows))
+    }
+
+    fn resume(&mut self, _: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
+        if let Some(bytes) = state {
+            self.rows = decode_state("walls", bytes)?;
+        }
+        Ok(())
     }
 }
 
@@ -474,6 +643,32 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for ContainmentCheck {
         }
         Ok(Control::Continue)
     }
+
+    fn key(&self) -> &'static str {
+        "containment"
+    }
+
+    /// Collective: every rank's ids go to rank 0, which keeps them all.
+    fn save(&mut self, run: &mut Run<'_, C, D>) -> Result<Vec<u8>, RunError> {
+        match run.comm().gather(self.tracker.encode_ids())? {
+            Some(parts) => {
+                let merged = self
+                    .tracker
+                    .merged(&parts)
+                    .ok_or_else(|| RunError::Invariant("gathering containment: bad message".into()))?;
+                Ok(encode_state(&merged))
+            }
+            None => Ok(Vec::new()),
+        }
+    }
+
+    fn resume(&mut self, run: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
+        if let Some(bytes) = state {
+            let saved: Tracker = decode_state("containment", bytes)?;
+            self.tracker = Tracker::resumed(saved, run.rank() == 0);
+        }
+        Ok(())
+    }
 }
 
 fn run_rank<C: Comm + ?Sized, const D: usize>(
@@ -481,13 +676,13 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     scene: &Scene,
     opts: &RunOptions,
 ) -> Result<Option<Summary>, RunError> {
+    if comm.rank() == 0 {
+        prepare_out(opts)?;
+    }
     let mut run = Run::<C, D>::new(comm, scene, &opts.config())?;
     let root = run.rank() == 0;
     let size = run.ranks();
     let end = opts.end_time.unwrap_or(scene.simulation.end_time_s);
-    if root {
-        std::fs::create_dir_all(&opts.out).map_err(|source| OutputError::Io { path: opts.out.clone(), source })?;
-    }
     let counts = run.counts;
     let mut progress = Progress::new(root && opts.progress, end, counts.total);
     let mut check = ContainmentCheck::new(scene, progress.bar.clone());
@@ -499,7 +694,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         Stop { end_time: end, max_steps: opts.max_steps },
         &mut [&mut check, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
     )?;
-    let wall = started.elapsed().as_secs_f64();
+    let wall = run.wall_before + started.elapsed().as_secs_f64();
 
     // Collective wrap-up: traffic, particle counts per rank, containment, trace.
     let mut totals = [run.traffic.messages as f64, run.traffic.bytes as f64];
@@ -576,6 +771,9 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         peak_memory_bytes: peak,
         peak_memory_per_particle_bytes: peak.map(|b| b as f64 / counts.total as f64),
         snapshots: snapshots.written,
+        interrupted: run.interrupted.map(crate::signals::name),
+        restarted_from_step: run.restarted_at,
+        last_checkpoint: run.last_checkpoint.clone(),
         last_dt_s: solver.last_stats().dt,
         isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
         isph_last_residual: isph.then(|| solver.last_solve().residual),
@@ -610,6 +808,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
 }
 
 /// Multiples of an interval, each due once at the first time at or past it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Schedule {
     interval: f64,
     next: f64,
@@ -652,8 +851,8 @@ fn progress_bar(enabled: bool, end: f64, particles: usize) -> ProgressBar {
     bar
 }
 
-fn update_bar<const D: usize>(bar: &ProgressBar, solver: &Solver<D>, started: Instant, particles: usize) {
-    let rate = solver.steps() as f64 / started.elapsed().as_secs_f64().max(1e-9);
+fn update_bar<const D: usize>(bar: &ProgressBar, solver: &Solver<D>, started: Instant, before: u64, particles: usize) {
+    let rate = (solver.steps() - before) as f64 / started.elapsed().as_secs_f64().max(1e-9);
     let fluid_here = solver.particles().kind[..solver.sub.n_owned()].iter().filter(|k| **k == Kind::Fluid).count();
     bar.set_position((solver.time() * 1e3) as u64);
     bar.set_message(format!(

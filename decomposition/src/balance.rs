@@ -63,7 +63,7 @@ const MIN_COST_FRACTION: f64 = 1e-2;
 const MIN_GAIN: f64 = 0.01;
 
 /// Quasi-Newton state of the faces of one axis segment (n pieces, n − 1 movable faces).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Faces {
     /// (l_k, r_k) of every piece: cost per cell at its left and right face.
     sensitivities: Vec<(f64, f64)>,
@@ -238,8 +238,9 @@ fn place(cuts: &[usize], step: &[f64], limits: &Limits, min_width: usize) -> Vec
     new
 }
 
-/// Faces of a whole slice grid: one `Faces` for the x-faces, one per column for its y-faces.
-#[derive(Clone, Debug)]
+/// Faces of a whole slice grid: one `Faces` for the x-faces, one per column for its y-faces
+/// (serialisable: a checkpoint keeps the secant history).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct GridBalancer {
     x: Faces,
     y: Vec<Faces>,

@@ -127,7 +127,7 @@ pub struct Inlet<const D: usize> {
 }
 
 /// What an update did on one subdomain.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InflowTally {
     /// Inlet particles made, inlet particles that became fluid, inlet particles dropped,
     /// fluid removed (behind an inlet or in a sink).
@@ -359,6 +359,23 @@ impl<const D: usize> Inlet<D> {
             }
         }
         (self.travelled, self.entered, self.made, self.level) = (s, entered, made, state.0);
+    }
+
+    /// What the inlet has done so far, for a checkpoint.
+    pub fn progress(&self) -> crate::resume::InletState {
+        crate::resume::InletState {
+            travelled: self.travelled,
+            entered: self.entered,
+            made: self.made,
+            level: self.level,
+            expected_volume: self.expected_volume,
+        }
+    }
+
+    /// Continues from a checkpoint's [`Self::progress`].
+    pub fn resume(&mut self, p: &crate::resume::InletState) {
+        (self.travelled, self.entered, self.made, self.level) = (p.travelled, p.entered, p.made, p.level);
+        self.expected_volume = p.expected_volume;
     }
 }
 

@@ -23,6 +23,7 @@ pub mod particles;
 pub mod piston;
 pub mod polygon;
 pub mod probes;
+pub mod resume;
 pub mod shifting;
 pub mod site;
 pub mod solver;

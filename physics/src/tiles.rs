@@ -183,6 +183,25 @@ impl Growth {
         tiles
     }
 
+    /// The made tiles as bits (tile `a * dims[1] + b` is bit `i % 64` of word `i / 64`).
+    pub fn made_bits(&self) -> &[u64] {
+        &self.made
+    }
+
+    /// Continues from a checkpoint's [`Self::made_bits`]: those tiles are made (their
+    /// particles are among the checkpoint's) and no others; false if `bits` does not fit
+    /// this wall set.
+    pub fn resume(&mut self, bits: &[u64]) -> bool {
+        let n = self.n_tiles();
+        let beyond = |(w, b): (usize, &u64)| (0..64).any(|k| b >> k & 1 == 1 && w * 64 + k >= n);
+        if bits.len() != self.made.len() || bits.iter().enumerate().any(beyond) {
+            return false;
+        }
+        self.made.copy_from_slice(bits);
+        self.made_tiles = bits.iter().map(|b| b.count_ones() as usize).sum();
+        true
+    }
+
     /// Marks the tiles of `mask` made and returns those not made before.
     pub fn take_new(&mut self, mask: &[u64]) -> Vec<Tile> {
         let mut out = Vec::new();

@@ -30,7 +30,7 @@ pub enum CommError {
 /// Messages and bytes sent, and the time spent blocked receiving, counted since the last
 /// [`Comm::take_stats`]. The blocked time is what a rank waited for others (a neighbour's
 /// halo, a collective's slowest rank): the load balancer subtracts it from the step's time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CommStats {
     pub messages: u64,
     pub bytes: u64,

@@ -36,7 +36,7 @@ mod snapshot;
 mod xdmf;
 
 pub use atomic::{write_atomic, write_atomic_with};
-pub use snapshot::{POSITION_FIELD, SnapshotWriter};
+pub use snapshot::{POSITION_FIELD, SnapshotIndex, SnapshotWriter};
 
 use std::path::PathBuf;
 

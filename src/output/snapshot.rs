@@ -15,6 +15,20 @@ pub const POSITION_FIELD: &str = "pos";
 /// Root attributes every snapshot carries besides the caller's.
 const RESERVED_ATTRS: [&str; 2] = ["time", "step"];
 
+/// The snapshots a writer has written, as a checkpoint keeps them ([`SnapshotWriter::index`]).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SnapshotIndex(Vec<SnapshotDesc>);
+
+impl SnapshotIndex {
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
 /// Writes `DIR/snapshots/PREFIX_<step>.h5` files and keeps `DIR/PREFIX.xdmf` listing them.
 #[derive(Debug)]
 pub struct SnapshotWriter {
@@ -84,6 +98,33 @@ impl SnapshotWriter {
         let index = xdmf::index(&self.prefix, self.dim, POSITION_FIELD, &self.snapshots);
         write_atomic(&self.index_path(), index.as_bytes())?;
         Ok(path)
+    }
+
+    /// The snapshots written so far, for a checkpoint.
+    pub fn index(&self) -> SnapshotIndex {
+        SnapshotIndex(self.snapshots.clone())
+    }
+
+    /// Continues a run from a checkpoint taken when `index` was this writer's: the
+    /// snapshots the run wrote after it (still on disk when the run was killed later) are
+    /// removed, and the index lists the checkpoint's again. The run then writes exactly
+    /// the files an uninterrupted run writes.
+    pub fn resume(&mut self, index: SnapshotIndex) -> Result<(), OutputError> {
+        self.snapshots = index.0;
+        let dir = self.dir.join("snapshots");
+        let listed: std::collections::BTreeSet<String> = self.snapshots.iter().map(|s| s.file.clone()).collect();
+        let prefix = format!("{}_", self.prefix);
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let ours = name.starts_with(&prefix) && (name.ends_with(".h5") || name.ends_with(".h5.tmp"));
+                if ours && !listed.contains(&format!("snapshots/{name}")) {
+                    std::fs::remove_file(e.path()).map_err(|source| OutputError::Io { path: e.path(), source })?;
+                }
+            }
+        }
+        let index = xdmf::index(&self.prefix, self.dim, POSITION_FIELD, &self.snapshots);
+        write_atomic(&self.index_path(), index.as_bytes())
     }
 
     /// Checks `fields` against the run's dimension and each other; returns the number of

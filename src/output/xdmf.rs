@@ -16,7 +16,7 @@
 pub(crate) const VERTICES: (&str, &str) = ("xdmf", "vertices");
 
 /// Element type of a dataset, mapped to the XDMF `NumberType` / `Precision` pair.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) enum Number {
     F64,
     U64,
@@ -37,7 +37,7 @@ impl Number {
 
 /// One dataset of a snapshot file: `[len]` if `components` is `None`, else
 /// `[len, components]`.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct DatasetDesc {
     pub name: String,
     pub components: Option<usize>,
@@ -45,7 +45,7 @@ pub(crate) struct DatasetDesc {
 }
 
 /// One snapshot file as listed in the index.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(crate) struct SnapshotDesc {
     /// Path of the HDF5 file relative to the index.
     pub file: String,
