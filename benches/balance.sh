@@ -33,7 +33,7 @@ sed -e "s/^dx_m = .*/dx_m = $DX/" -e "s/^output_interval_s = .*/output_interval_
 MPIRUN=(mpirun --allow-run-as-root --oversubscribe --bind-to none)
 run() {  # label command... (steps, rebalancing, --quiet and --out are appended)
     local label=$1; shift
-    "$@" --steps "$STEPS" --rebalance-every "$EVERY" --quiet --out "$OUT/$label" >/dev/null
+    "$@" --steps "$STEPS" --rebalance-every "$EVERY" --quiet --overwrite --out "$OUT/$label" >/dev/null
     python3 benches/balance_report.py "$OUT/$label" "$label" "$WARM"
 }
 printf '%-28s %9s %9s %9s %11s %9s %6s\n' run "imb.mean" "imb.worst" "worst>warm" "ms/step" "spread" moves

@@ -40,7 +40,7 @@ if [[ " $RUNS " == *" peer "* ]]; then
     for i in $(seq "$REPEAT"); do
         for mode in eager lazy; do
             scene=$(variant peer_dam_break_3d "$mode")
-            "$bin" run "$scene" --steps "$STEPS" --out "$OUT/peer-$mode-$i" --quiet > /dev/null
+            "$bin" run "$scene" --steps "$STEPS" --out "$OUT/peer-$mode-$i" --quiet --overwrite > /dev/null
             figures "$OUT/peer-$mode-$i"
         done
     done | tee "$OUT/peer.txt"
@@ -62,7 +62,7 @@ if [[ " $RUNS " == *" site "* ]]; then
         scene=$(variant site_flood_3d "$mode")
         extra=()
         [[ -n ${END:-} ]] && extra=(--end-time "$END")
-        "$bin" run "$scene" --out "$OUT/site-$mode" --quiet "${extra[@]}" > /dev/null
+        "$bin" run "$scene" --out "$OUT/site-$mode" --quiet --overwrite "${extra[@]}" > /dev/null
         echo "site_flood_3d, walls = $mode:"
         "$PY" benches/site_report.py "$OUT/site-$mode" || { echo "site_flood_3d ($mode): FAILED the room checks"; status=1; }
     done

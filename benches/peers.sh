@@ -61,7 +61,7 @@ run_eisph() {  # label threads scene options...
     local label=$1 nt=$2 s=$3; shift 3
     echo "-- eisph $label, $nt thread(s), load $(cut -d' ' -f1 /proc/loadavg)"
     mkdir -p "$OUT/$label"
-    /usr/bin/time -v -o "$OUT/$label.time" "$EISPH" run "$s" --threads "$nt" --ranks 1 --quiet --out "$OUT/$label" "$@" |
+    /usr/bin/time -v -o "$OUT/$label.time" "$EISPH" run "$s" --threads "$nt" --ranks 1 --quiet --overwrite --out "$OUT/$label" "$@" |
         tail -n 1
 }
 

@@ -29,7 +29,7 @@ MPIRUN=(mpirun --allow-run-as-root --oversubscribe --bind-to none)
 run() {  # label command... (the run's --steps, --quiet and --out are appended)
     local label=$1; shift
     for r in $(seq "$REPEATS"); do
-        "$@" --steps "$STEPS" --quiet --out "$OUT/$label-$r" >/dev/null
+        "$@" --steps "$STEPS" --quiet --overwrite --out "$OUT/$label-$r" >/dev/null
         python3 -c "import json,sys; s=json.load(open('$OUT/$label-$r/summary.json')); print('%-22s %8.2f s  %d rank(s) x %d thread(s) %-10s %.3f us/particle/step' % ('$label', s['wall_time_s'], s['parallel']['ranks'], s['parallel']['threads_per_rank'], s['parallel']['backend'], s['us_per_particle_step']))"
     done
 }

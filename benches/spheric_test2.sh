@@ -19,7 +19,7 @@ sed -e "s/^dx_m = .*/dx_m = $DX/" \
     -e "s|file = \"reference/|file = \"$PWD/cases/reference/|" cases/spheric_test2.toml > "$SCENE"
 echo "load at start: $(cut -d' ' -f1-3 /proc/loadavg)"
 cargo run --release -q -- check "$SCENE" | grep -E 'particles|time step'
-cargo run --release -q -- run "$SCENE" --out "$OUT" --quiet
+cargo run --release -q -- run "$SCENE" --out "$OUT" --quiet --overwrite
 echo "load at end: $(cut -d' ' -f1-3 /proc/loadavg)"
 python3 benches/spheric_test2_compare.py "$OUT/gauges.csv" cases/reference/spheric_test2_exp_data.dat \
     --summary "$OUT/summary.json"

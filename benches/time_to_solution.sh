@@ -24,7 +24,7 @@ sed -e 's/^sweeps = .*/sweeps = 8\nsweep_tolerance = 1.5e-2/' "$OUT/cfl0.3.toml"
 echo "== $(date -u +%FT%TZ) $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $NT threads; output in $OUT"
 for v in shipped cfl0.3 cfl0.3_adaptive; do
     echo "-- $v, load $(cut -d' ' -f1 /proc/loadavg)"
-    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --out "$OUT/$v" | sed -n 1p
+    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --overwrite --out "$OUT/$v" | sed -n 1p
 done
 PY=python3
 [ -x target/pyenv/bin/python ] && PY=target/pyenv/bin/python

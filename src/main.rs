@@ -333,6 +333,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     interval_s: (checkpoint_interval > 0.0).then_some(checkpoint_interval),
                 },
             };
+            eisph::run::check_out(&opts)?;
             eisph::signals::install();
             let Some(summary) = run(&scene, &opts)? else { return Ok(()) };
             if let Some(signal) = &summary.interrupted {

@@ -217,7 +217,6 @@ pub fn peak_memory_bytes() -> Option<u64> {
 /// Runs a scene to its end: under MPI if launched by `mpirun` (feature `mpi`), else on
 /// `opts.ranks` in-process ranks. Returns rank 0's summary (`None` on other MPI ranks).
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    check_out(opts)?;
     on_ranks(opts.ranks, &RunJob { scene, opts })
 }
 
@@ -239,10 +238,11 @@ fn written_by_eisph(name: &str) -> bool {
         || (name.starts_with("inundation_") && (name.ends_with(".asc") || name.ends_with(".png")))
 }
 
-/// Before anything is built or written: a fresh run refuses an output folder that holds
-/// anything (an earlier run's results would mix with its own) unless `--overwrite`; a
-/// restart needs the folder of the run it continues.
-fn check_out(opts: &RunOptions) -> Result<(), RunError> {
+/// Before anything is built or written (the CLI calls it; a library caller that reuses a
+/// folder on purpose need not): a fresh run refuses an output folder that holds anything
+/// (an earlier run's results would mix with its own) unless `--overwrite`; a restart
+/// needs the folder of the run it continues.
+pub fn check_out(opts: &RunOptions) -> Result<(), RunError> {
     let out = &opts.out;
     let entries: Vec<String> = match std::fs::read_dir(out) {
         Ok(rd) => rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect(),

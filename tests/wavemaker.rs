@@ -73,7 +73,7 @@ fn the_wave_at_ten_depths_has_the_height_asked_for() {
     std::fs::write(&case, shipped.replace("alpha = 1.0e-4\n", "alpha = 1.0e-3\n")).unwrap();
     let started = std::time::Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_eisph"))
-        .args(["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+        .args(["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet", "--overwrite"])
         .output()
         .expect("eisph runs");
     assert!(o.status.success(), "eisph run: {}", String::from_utf8_lossy(&o.stderr));
