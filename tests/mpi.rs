@@ -326,3 +326,47 @@ fn lazy_walls_under_mpi_give_the_eager_fluid() {
         std::fs::remove_dir_all(&base).ok();
     }
 }
+
+/// The bytes of every snapshot, the gauge series and the XDMF index of a run.
+fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = common::snapshots(out)
+        .into_iter()
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect();
+    for name in ["gauges.csv", "eisph.xdmf"] {
+        files.push((name.into(), std::fs::read(out.join(name)).unwrap()));
+    }
+    files
+}
+
+#[test]
+fn a_restart_under_mpirun_writes_the_bits_of_the_uninterrupted_run() {
+    let base = scratch("restart");
+    let file = scene_file("dam_break_2d", &[]);
+    let scene = eisph::scene::Scene::load(&file.0).unwrap();
+    let straight = base.join("straight");
+    let opts =
+        eisph::run::RunOptions { out: straight.clone(), max_steps: Some(400), threads: Some(1), ..Default::default() };
+    eisph::run::run(&scene, &opts).unwrap();
+    let split = base.join("mpi");
+    let (f, o) = (file.0.to_str().unwrap(), split.to_str().unwrap());
+    let common_args = ["--threads", "1", "--quiet", "--expect-ranks", "2"];
+    let first: Vec<&str> =
+        ["run", f, "--out", o, "--steps", "200", "--checkpoint-every", "100"].into_iter().chain(common_args).collect();
+    mpirun_eisph(2, &first);
+    let files = std::fs::read_dir(split.join("checkpoints").join("step-0000000200")).unwrap().count();
+    assert_eq!(files, 3, "two ranks' particle files and rank 0's state");
+    let second: Vec<&str> = ["run", f, "--restart", o, "--steps", "400"].into_iter().chain(common_args).collect();
+    mpirun_eisph(2, &second);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(split.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["parallel"]["backend"], "mpi");
+    assert_eq!(summary["restarted_from_step"], 200);
+    assert_eq!(summary["steps"], 400);
+    let (a, b) = (outputs(&straight), outputs(&split));
+    assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name}: mpirun -np 2, stopped at 200 and continued, differs from one rank straight");
+    }
+    std::fs::remove_dir_all(&base).ok();
+}
