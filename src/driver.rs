@@ -53,6 +53,9 @@ pub enum RunError {
     Checkpoint(#[from] CheckpointError),
     #[error("{0}")]
     Options(String),
+    /// A fault the run stops for ([`crate::faults`]).
+    #[error("{0}")]
+    Fault(String),
     #[error("internal error: {0}")]
     Invariant(String),
     #[error(

@@ -8,6 +8,7 @@ pub mod check;
 pub mod checkpoint;
 pub mod containment;
 pub mod driver;
+pub mod faults;
 pub mod gauges;
 pub mod inflow;
 pub mod inflow_spec;

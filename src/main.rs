@@ -335,7 +335,17 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             };
             eisph::run::check_out(&opts)?;
             eisph::signals::install();
-            let Some(summary) = run(&scene, &opts)? else { return Ok(()) };
+            let summary = run(&scene, &opts).inspect_err(|_| {
+                if out.join("checkpoints").join("manifest.json").is_file() {
+                    eprintln!(
+                        "note: the run's newest complete checkpoint is kept in {}; continue with: eisph run {} --restart {}",
+                        out.join("checkpoints").display(),
+                        scene.path.display(),
+                        out.display()
+                    );
+                }
+            })?;
+            let Some(summary) = summary else { return Ok(()) };
             if let Some(signal) = &summary.interrupted {
                 let at = summary.last_checkpoint.as_ref().map_or(String::new(), |c| format!(" in {}", c.display()));
                 eprintln!(

@@ -596,13 +596,15 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for WallLog {
 pub struct ContainmentCheck {
     on_failure: OnFailure,
     tracker: Tracker,
+    /// Whether the first fluid outside the domain was reported.
+    warned_outside: bool,
     /// Where rank 0 prints the warning without breaking the progress bar.
     bar: indicatif::ProgressBar,
 }
 
 impl ContainmentCheck {
     pub fn new(scene: &Scene, bar: indicatif::ProgressBar) -> Self {
-        Self { on_failure: scene.checks.walls, tracker: Tracker::default(), bar }
+        Self { on_failure: scene.checks.walls, tracker: Tracker::default(), warned_outside: false, bar }
     }
 
     /// Collective: the run's containment, on rank 0.
@@ -627,6 +629,20 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for ContainmentCheck {
         let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
         let combined = combine_surveys(run.comm(), &local, D)?;
         let (step, time) = (run.solver.steps(), run.solver.time());
+        let outside = combined.outside;
+        if outside > 0 && !self.warned_outside {
+            self.warned_outside = true;
+            let text = format!(
+                "step {step} (t = {time:.6} s): {outside} fluid particle(s) left the domain box [{:?} … {:?}] m (the box of the initial particles and walls, widened by r_c)",
+                run.domain.lo.0, run.domain.hi.0
+            );
+            if self.on_failure == OnFailure::Error {
+                return Err(RunError::Fault(format!("{text}, and the scene's [checks] walls = \"error\" stops the run")));
+            }
+            if run.rank() == 0 {
+                self.bar.suspend(|| eprintln!("warning: {text}; summary.json counts them"));
+            }
+        }
         if self.tracker.record(step, time, &local, combined, stats.guarded)
             && let Some(offender) = self.tracker.first.as_ref().map(|f| f.particle.clone())
         {
@@ -689,10 +705,11 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let mut snapshots = Snapshots::new(scene, &opts.out, root, &run.solver)?;
     let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
     let mut wall_log = WallLog::default();
+    let mut faults = crate::faults::Faults::new(progress.bar.clone());
     let started = Instant::now();
     run.advance_until(
         Stop { end_time: end, max_steps: opts.max_steps },
-        &mut [&mut check, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
+        &mut [&mut faults, &mut check, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
     )?;
     let wall = run.wall_before + started.elapsed().as_secs_f64();
 
