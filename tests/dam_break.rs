@@ -6,7 +6,8 @@
 //!   prints the offset.
 //! - cases/dam_break_2d_marrone (H = 0.6 m) against the TrixiParticles WCSPH run at
 //!   H/dx = 400: front x/H at t √(g/H) = 1 and 2 within 3 % at H/dx = 40, closer at 80; the
-//!   far-wall pressure sensors against De Courcy et al. (2024), RMS difference reported.
+//!   far-wall pressure sensors against De Courcy et al. (2024): RMS, correlation and the
+//!   first peak's value and time, each bound from the engine's figure (see [`sensor_bounds`]).
 
 mod common;
 
@@ -127,6 +128,95 @@ fn marrone_front_converges_to_reference() {
     }
 }
 
+/// The far-wall sensors of cases/dam_break_2d_marrone: name and height above the floor [m].
+const SENSORS: [(&str, f64); 4] = [("P1", 0.006), ("P2", 0.03), ("P3", 0.06), ("P4", 0.16)];
+
+/// What a far-wall sensor's series (p/(ρ g H) against t √(g/H)) must meet against
+/// De Courcy et al. (2024): RMS and correlation over 2.5 ≤ t√(g/H) ≤ 7, and the first peak's
+/// value and time over the whole record up to 7 (for P1–P3 the first impact, De Courcy's
+/// 2.5 at 2.42, 1.8 at 2.55, 1.25 at 2.73; P4 has none, its first peak is the plunging
+/// wave's return, 1.0 at 6.43). Each bound is the engine's figure at H/dx = 40 (the shipped
+/// case, with shifting) plus a margin, given with [`sensor_bounds`]; the issue's targets
+/// are [`Tolerance::IMPACT`] (RMS 0.10, peak 15 %, time 0.1).
+#[derive(Clone, Copy, Debug)]
+struct SensorBounds {
+    rms: f64,
+    correlation: f64,
+    peak_relative: f64,
+    peak_time: f64,
+}
+
+/// The bounds of sensor `name`, each the engine's figure at H/dx = 40 (release, at 93b443a)
+/// plus a margin. Measured RMS [ρgH], correlation, first peak against De Courcy's and its
+/// delay [t√(g/H)]:
+///
+/// | sensor | RMS   | ρ    | first peak          | delay  | bounds                    |
+/// |--------|-------|------|---------------------|--------|---------------------------|
+/// | P1     | 0.108 | 0.95 | 2.47 / 2.53, −2.5 % | +0.068 | 0.13, 0.90, 15 %, 0.10    |
+/// | P2     | 0.107 | 0.91 | 1.95 / 1.79, +9.4 % | −0.096 | 0.13, 0.85, 15 %, 0.15    |
+/// | P3     | 0.116 | 0.79 | 1.51 / 1.25, +21 %  | −0.019 | 0.14, 0.70, 30 %, 0.10    |
+/// | P4     | 0.078 | 0.96 | 1.16 / 1.01, +16 %  | +0.093 | 0.10, 0.90, 25 %, 0.15    |
+///
+/// Against the issue's targets (RMS 0.10, peak 15 %, time 0.1) P1–P3 miss the RMS by
+/// 0.01–0.02, P3 and P4 their peaks by 6 and 1 points. The first peak is taken over the whole
+/// record: over 2.5 ≤ t√(g/H) ≤ 7 alone, P1's impact (2.42) lies before the window, whose
+/// first values then stand for both peaks and a late series could pass. A constant at each
+/// sensor's mean has RMS 0.16–0.30 and no correlation; a copy of the measurement 0.05 s late
+/// has its peak 0.2 late.
+fn sensor_bounds(name: &str) -> SensorBounds {
+    match name {
+        "P1" => SensorBounds { rms: 0.13, correlation: 0.90, peak_relative: 0.15, peak_time: 0.10 },
+        "P2" => SensorBounds { rms: 0.13, correlation: 0.85, peak_relative: 0.15, peak_time: 0.15 },
+        "P3" => SensorBounds { rms: 0.14, correlation: 0.70, peak_relative: 0.30, peak_time: 0.10 },
+        _ => SensorBounds { rms: 0.10, correlation: 0.90, peak_relative: 0.25, peak_time: 0.15 },
+    }
+}
+
+/// Sensor `name`'s `series` against De Courcy's `measured`: the figures as a line and the
+/// bounds of [`sensor_bounds`] it misses, each as a sentence (none: it passes).
+fn de_courcy_failures(name: &str, series: &[(f64, f64)], measured: &[(f64, f64)]) -> (String, Vec<String>) {
+    let b = sensor_bounds(name);
+    let rule = PeakRule::default();
+    let whole = pressure_error(series, measured, (2.5, 7.0), &rule).expect("overlap");
+    let first = pressure_error(series, measured, (0.0, 7.0), &rule).expect("overlap");
+    let mut out = Vec::new();
+    if whole.rms.is_nan() || whole.rms > b.rms {
+        out.push(format!("RMS {:.3} > {}", whole.rms, b.rms));
+    }
+    // NaN for a constant series
+    if whole.correlation.is_nan() || whole.correlation < b.correlation {
+        out.push(format!("correlation {:.3} < {}", whole.correlation, b.correlation));
+    }
+    out.extend(first.failures(&Tolerance {
+        rms: f64::INFINITY,
+        peak_relative: b.peak_relative,
+        peak_time: b.peak_time,
+    }));
+    let line = format!(
+        "{name}: RMS {:.3} ρgH and correlation {:.2} over 2.5 ≤ t√(g/H) ≤ 7; first peak {:.2} at {:.2} against \
+         {:.2} at {:.2} ({:+.1} %, {:+.3}); beyond the issue's bounds: {:?}",
+        whole.rms,
+        whole.correlation,
+        first.peak.value,
+        first.peak.time,
+        first.reference_peak.value,
+        first.reference_peak.time,
+        100.0 * first.peak_relative_error(),
+        first.peak_delay(),
+        whole
+            .failures(&Tolerance { peak_relative: f64::INFINITY, peak_time: f64::INFINITY, ..Tolerance::IMPACT })
+            .into_iter()
+            .chain(first.failures(&Tolerance { rms: f64::INFINITY, ..Tolerance::IMPACT }))
+            .collect::<Vec<_>>()
+    );
+    (line, out)
+}
+
+fn de_courcy(name: &str) -> Vec<(f64, f64)> {
+    let file = reference(&format!("decourcy_pressure_sensor_{name}.csv"));
+    reference::read_csv_columns(&file, "time", name).expect("reference")
+}
+
 #[test]
 fn marrone_pressure_sensors_against_de_courcy() {
     let h = 0.6;
@@ -135,15 +225,14 @@ fn marrone_pressure_sensors_against_de_courcy() {
     let scene = case_with("dam_break_2d_marrone", &[("simulation.snapshots", "false")]);
     let (mut solver, _) = setup::solver::<2>(&scene).expect("scene builds");
     let c = *solver.constants();
-    let sensors = [("P1", 0.006), ("P2", 0.03), ("P3", 0.06), ("P4", 0.16)];
     let wall_x = 3.21;
-    let mut series = vec![Vec::new(); sensors.len()];
+    let mut series = vec![Vec::new(); SENSORS.len()];
     let mut next = 0.0;
     while solver.time() < 7.0 / t_scale {
         solver.step().expect("stable");
         if solver.time() >= next {
             next += 0.01 / t_scale;
-            for (k, (_, z)) in sensors.iter().enumerate() {
+            for (k, (_, z)) in SENSORS.iter().enumerate() {
                 let p = probes::pressure_local(&solver.sub, &c, eisph_physics::Vector([wall_x, *z]));
                 series[k].push((solver.time() * t_scale, p / rho_g_h));
             }
@@ -155,29 +244,41 @@ fn marrone_pressure_sensors_against_de_courcy() {
         0,
         "fluid went through a wall"
     );
-    for (k, (name, _)) in sensors.iter().enumerate() {
-        let file = reference(&format!("decourcy_pressure_sensor_{name}.csv"));
-        let exp = reference::read_csv_columns(&file, "time", name).expect("reference");
-        let e = pressure_error(&series[k], &exp, (2.5, 7.0), &PeakRule::default()).expect("overlap");
-        println!(
-            "{name} against De Courcy 2024 over 2.5 ≤ t√(g/H) ≤ 7: RMS {:.3} ρgH, first peak {:.2} at {:.2} \
-             against {:.2} at {:.2}, correlation {:.2}; beyond the issue's bounds: {:?}",
-            e.rms,
-            e.peak.value,
-            e.peak.time,
-            e.reference_peak.value,
-            e.reference_peak.time,
-            e.correlation,
-            e.failures(&Tolerance::IMPACT)
-        );
-        // With shifting the sensors' RMS is 0.08–0.12 ρgH (0.10–0.20 without; a constant at
-        // each sensor's mean 0.19–0.37): the issue's 0.10 is missed by P1–P3 at H/dx = 40.
-        assert!(e.rms < 0.13, "{name}: RMS {:.3} ρgH", e.rms);
-        assert!(e.correlation > 0.75, "{name}: correlation {:.2}", e.correlation);
-        if *name == "P1" {
-            // the impact itself, at the sensor nearest the floor, within the issue's bounds
-            assert!(e.peak_relative_error().abs() <= 0.15, "P1 first peak off by {:+.3}", e.peak_relative_error());
-            assert!(e.peak_delay().abs() <= 0.1, "P1 first peak {:+.3} late", e.peak_delay());
+    let mut failed = Vec::new();
+    for (k, (name, _)) in SENSORS.iter().enumerate() {
+        let (line, failures) = de_courcy_failures(name, &series[k], &de_courcy(name));
+        println!("{line}");
+        failed.extend(failures.into_iter().map(|f| format!("{name}: {f}")));
+    }
+    assert!(failed.is_empty(), "{failed:#?}");
+}
+
+/// The far-wall check can fail: De Courcy's own series at the gauge interval passes it; a
+/// constant at each sensor's mean over 2.5 ≤ t√(g/H) ≤ 7 fails it on every sensor (no
+/// correlation, RMS 0.16–0.30), and so does a copy of the measurement 0.05 s or 0.1 s late
+/// (0.20 or 0.40 in t√(g/H): the first peak too late on every sensor; at 0.1 s the RMS too).
+#[test]
+fn de_courcy_check_rejects_a_constant_and_a_late_copy() {
+    let t_scale = (9.81f64 / 0.6).sqrt();
+    for (name, _) in SENSORS {
+        let measured = de_courcy(name);
+        let check = |what: &str, s: &[(f64, f64)]| {
+            let (line, failures) = de_courcy_failures(name, s, &measured);
+            println!("{what}: {line}\n    fails: {failures:?}");
+            failures
+        };
+        let itself = check("measured", &bad_copy(&measured, (0.0, 7.0), 0.01, 0.0, false));
+        assert!(itself.is_empty(), "{name}: the measurement fails its own check: {itself:?}");
+        let constant = check("constant", &bad_copy(&measured, (2.5, 7.0), 0.01, 0.0, true));
+        assert!(constant.iter().any(|f| f.starts_with("correlation NaN")), "{name}: {constant:?}");
+        assert!(constant.iter().any(|f| f.starts_with("RMS")), "{name}: {constant:?}");
+        for late in [0.05, 0.1] {
+            let shifted =
+                check(&format!("{late} s late"), &bad_copy(&measured, (0.0, 7.0), 0.01, late * t_scale, false));
+            assert!(shifted.iter().any(|f| f.starts_with("first peak at")), "{name} {late} s late: {shifted:?}");
+            if late == 0.1 {
+                assert!(shifted.iter().any(|f| f.starts_with("RMS")), "{name} {late} s late: {shifted:?}");
+            }
         }
     }
 }

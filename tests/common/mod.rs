@@ -263,3 +263,24 @@ pub fn mean_fluid_density(out: &Path) -> Vec<(PathBuf, f64)> {
         })
         .collect()
 }
+
+/// The time mean of `series` (its piecewise linear interpolant, held at its first and last
+/// values outside its span) over [t0, t1]: trapezoids on 10 000 intervals.
+pub fn time_mean(series: &[(f64, f64)], (t0, t1): (f64, f64)) -> f64 {
+    let (first, last) = (series[0].0, series[series.len() - 1].0);
+    let at = |t: f64| eisph::reference::interpolate(series, t.clamp(first, last)).expect("in range");
+    let n = 10_000;
+    let dt = (t1 - t0) / n as f64;
+    (0..n).map(|k| 0.5 * (at(t0 + dt * k as f64) + at(t0 + dt * (k + 1) as f64))).sum::<f64>() / n as f64
+}
+
+/// The bad series an accuracy check must reject, made from a measured `series` and sampled
+/// every `step` over [t0, t1] as a gauge would be: a copy `delay` late (the measurement's
+/// first value before it starts), or, with `constant`, its [`time_mean`] over [t0, t1].
+pub fn bad_copy(series: &[(f64, f64)], (t0, t1): (f64, f64), step: f64, delay: f64, constant: bool) -> Vec<(f64, f64)> {
+    let (first, last) = (series[0].0, series[series.len() - 1].0);
+    let at = |t: f64| eisph::reference::interpolate(series, t.clamp(first, last)).expect("in range");
+    let mean = time_mean(series, (t0, t1));
+    let n = ((t1 - t0) / step).floor() as usize;
+    (0..=n).map(|k| t0 + step * k as f64).map(|t| (t, if constant { mean } else { at(t - delay) })).collect()
+}
