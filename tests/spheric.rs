@@ -25,24 +25,6 @@ use std::time::Instant;
 
 const END: f64 = 2.0;
 
-/// (time, value) of one gauges.csv column.
-fn column(csv: &str, name: &str) -> Vec<(f64, f64)> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let k = header.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
-    lines
-        .map(|l| {
-            let f: Vec<f64> = l.split(',').map(|v| v.parse().expect("number")).collect();
-            (f[0], f[k])
-        })
-        .collect()
-}
-
-/// First time `series` exceeds `threshold`.
-fn onset(series: &[(f64, f64)], threshold: f64) -> Option<f64> {
-    series.iter().find(|(_, v)| *v > threshold).map(|(t, _)| *t)
-}
-
 /// RMS of `sim` − `measured` (interpolated at the simulated times) over t ≤ END.
 fn rms_against(sim: &[(f64, f64)], measured: &[(f64, f64)]) -> f64 {
     let d: Vec<f64> =
@@ -78,7 +60,7 @@ fn spheric_test2_at_dx_0_04_meets_the_measurements() {
     let data = reference("spheric_test2_exp_data.dat");
     let measured = |s: &str| read_spheric_test2(&data, s).expect("reference");
 
-    let (p1, p1_exp) = (column(&csv, "P1_Pa"), measured("P1"));
+    let (p1, p1_exp) = (gauge_column(&csv, "P1_Pa"), measured("P1"));
     let window = |s: &[(f64, f64)]| s.iter().filter(|(t, _)| *t <= END).copied().collect::<Vec<_>>();
     let peak = |s: &[(f64, f64)]| window(s).into_iter().fold((0.0, f64::MIN), |a, b| if b.1 > a.1 { b } else { a });
     let (t_peak_exp, peak_exp) = peak(&p1_exp);
@@ -92,7 +74,7 @@ fn spheric_test2_at_dx_0_04_meets_the_measurements() {
     );
     let mut rms = Vec::new();
     for h in ["H1", "H2", "H3", "H4"] {
-        let e = rms_against(&column(&csv, &format!("{h}_m")), &measured(h));
+        let e = rms_against(&gauge_column(&csv, &format!("{h}_m")), &measured(h));
         println!("{h}: RMS {e:.4} m");
         rms.push((h, e));
     }

@@ -264,6 +264,19 @@ pub fn mean_fluid_density(out: &Path) -> Vec<(PathBuf, f64)> {
         .collect()
 }
 
+/// (time, value) of the column `name` of a gauges.csv text.
+pub fn gauge_column(csv: &str, name: &str) -> Vec<(f64, f64)> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let k = header.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    lines
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|v| v.parse().expect("number")).collect();
+            (f[0], f[k])
+        })
+        .collect()
+}
+
 /// The time mean of `series` (its piecewise linear interpolant, held at its first and last
 /// values outside its span) over [t0, t1]: trapezoids on 10 000 intervals.
 pub fn time_mean(series: &[(f64, f64)], (t0, t1): (f64, f64)) -> f64 {
@@ -283,4 +296,9 @@ pub fn bad_copy(series: &[(f64, f64)], (t0, t1): (f64, f64), step: f64, delay: f
     let mean = time_mean(series, (t0, t1));
     let n = ((t1 - t0) / step).floor() as usize;
     (0..=n).map(|k| t0 + step * k as f64).map(|t| (t, if constant { mean } else { at(t - delay) })).collect()
+}
+
+/// First time `series` exceeds `threshold`.
+pub fn onset(series: &[(f64, f64)], threshold: f64) -> Option<f64> {
+    series.iter().find(|(_, v)| *v > threshold).map(|(t, _)| *t)
 }
