@@ -574,23 +574,86 @@ mod tests {
         }
     }
 
+    /// The RGB pixels of the PNG file at `path`, with its width and height.
+    fn decode(path: &Path) -> (Vec<[u8; 3]>, u32, u32) {
+        let decoder = png::Decoder::new(fs::File::open(path).expect("open png"));
+        let mut reader = decoder.read_info().expect("png header");
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).expect("png data");
+        let channels = info.color_type.samples();
+        assert!(info.bit_depth == png::BitDepth::Eight && channels >= 3, "{:?} {:?}", info.bit_depth, info.color_type);
+        let pixels = buf[..info.buffer_size()].chunks(channels).map(|c| [c[0], c[1], c[2]]).collect();
+        (pixels, info.width, info.height)
+    }
+
+    /// Why `pixels` is not a plot of series in the palette colours of `series` (each index
+    /// drawn in `PALETTE[index]`): fewer than three colours (a blank or one-colour image), or
+    /// a series' colour on fewer than `min_pixels` pixels. Empty: it is one.
+    fn plot_problems(pixels: &[[u8; 3]], series: &[usize], min_pixels: usize) -> Vec<String> {
+        let mut colours: Vec<[u8; 3]> = pixels.to_vec();
+        colours.sort_unstable();
+        colours.dedup();
+        let mut out = Vec::new();
+        if colours.len() < 3 {
+            out.push(format!("{} colours: {colours:?}", colours.len()));
+        }
+        for &k in series {
+            let RGBColor(r, g, b) = PALETTE[k % PALETTE.len()];
+            let n = pixels.iter().filter(|p| **p == [r, g, b]).count();
+            if n < min_pixels {
+                out.push(format!("series {k}'s colour ({r}, {g}, {b}) on {n} pixels, fewer than {min_pixels}"));
+            }
+        }
+        out
+    }
+
     /// Writes `fig` and checks the result is a PNG of the documented size with no
-    /// temporary file left beside it.
-    fn assert_writes_png(test: &str, fig: &Figure) {
+    /// temporary file left beside it, which decodes to a plot with each of the series
+    /// `drawn` (their indices) in its colour on at least `min_pixels` pixels.
+    fn assert_writes_png(test: &str, fig: &Figure, drawn: &[usize], min_pixels: usize) {
         let scratch = ScratchDir::new(test);
         let path = scratch.0.join("figure.png");
         write_png(&path, fig).expect("write png");
         let bytes = fs::read(&path).expect("read png");
         assert!(bytes.len() > PNG_SIGNATURE.len() + 16, "{} bytes", bytes.len());
         assert_eq!(bytes[..8], PNG_SIGNATURE);
-        let width = u32::from_be_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]);
-        let height = u32::from_be_bytes([bytes[20], bytes[21], bytes[22], bytes[23]]);
+        let (pixels, width, height) = decode(&path);
         assert_eq!((width, height), (WIDTH_PX, HEIGHT_PX));
+        let problems = plot_problems(&pixels, drawn, min_pixels);
+        assert!(problems.is_empty(), "{test}: {problems:?}");
         let left: Vec<_> = fs::read_dir(&scratch.0)
             .expect("list scratch dir")
             .map(|entry| entry.expect("entry").file_name())
             .collect();
         assert_eq!(left, ["figure.png"]);
+    }
+
+    /// The check above fails for what is not a plot: a blank white image and one of a
+    /// single colour (written and decoded as PNG files), and a real plot asked for a series
+    /// it does not draw.
+    #[test]
+    fn the_plot_check_rejects_blank_and_one_colour_images() {
+        let scratch = ScratchDir::new("blank");
+        let path = scratch.0.join("blank.png");
+        for colour in [[255u8, 255, 255], [31, 119, 180]] {
+            let file = fs::File::create(&path).expect("create png");
+            let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), WIDTH_PX, HEIGHT_PX);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            let data = colour.repeat((WIDTH_PX * HEIGHT_PX) as usize);
+            encoder.write_header().expect("header").write_image_data(&data).expect("pixels");
+            let (pixels, ..) = decode(&path);
+            let problems = plot_problems(&pixels, &[0], 100);
+            assert!(problems.iter().any(|p| p.starts_with("1 colours")), "{colour:?}: {problems:?}");
+        }
+        let one = Figure::new("one", "x", "y").with_series(Series::line("s", sine(100)));
+        let plot = scratch.0.join("one.png");
+        write_png(&plot, &one).expect("write png");
+        let (pixels, ..) = decode(&plot);
+        assert!(plot_problems(&pixels, &[0], 100).is_empty());
+        let problems = plot_problems(&pixels, &[0, 1], 100);
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert!(problems[0].starts_with("series 1's colour"), "{problems:?}");
     }
 
     fn sine(n: usize) -> Vec<(f64, f64)> {
@@ -610,8 +673,13 @@ mod tests {
         let values = (0..12).map(|k| if k % 5 == 0 { 0.0 } else { 0.1 * k as f64 }).collect();
         let map = HeatMap { title: "depth".into(), origin: (1.0, 2.0), cell: 0.5, dims: (4, 3), values };
         write_heat_map(&path, &map).unwrap();
-        let bytes = fs::read(&path).unwrap();
-        assert_eq!(&bytes[1..4], b"PNG");
+        let (pixels, ..) = decode(&path);
+        assert!(plot_problems(&pixels, &[], 0).is_empty());
+        // the largest value's cell (1.1, k = 11) at the top of the scale, the cell of 0.6
+        // (k = 6, t = 6/11) between stops 2 and 3
+        let count = |c: RGBColor| pixels.iter().filter(|p| **p == [c.0, c.1, c.2]).count();
+        assert!(count(HEAT[4]) >= 100, "{} pixels of the largest value's colour", count(HEAT[4]));
+        assert!(count(heat_colour(6.0 / 11.0)) >= 100, "{}", count(heat_colour(6.0 / 11.0)));
         let dry = HeatMap { values: vec![0.0; 4], dims: (4, 1), ..map };
         write_heat_map(&path, &dry).unwrap();
         let _ = fs::remove_dir_all(&dir);
@@ -626,7 +694,7 @@ mod tests {
         let fig = Figure::new("Surge front", "t (g/H)^1/2", "x/H")
             .with_series(Series::line("simulation", sine(100)))
             .with_series(Series::markers("experiment", measured));
-        assert_writes_png("line_and_markers", &fig);
+        assert_writes_png("line_and_markers", &fig, &[0, 1], 100);
     }
 
     #[test]
@@ -637,27 +705,29 @@ mod tests {
             .with_series(Series::markers("eisph", runs.clone()))
             .with_series(Series::line("", runs))
             .log_log();
-        assert_writes_png("log_log", &fig);
+        assert_writes_png("log_log", &fig, &[0, 1], 100);
     }
 
     #[test]
     fn writes_degenerate_figures() {
         let empty = Figure::new("empty", "x", "y").with_series(Series::line("none", vec![]));
-        assert_writes_png("empty", &empty);
-        assert_writes_png("no_series", &Figure::default());
+        // nothing to draw: axes, labels and an empty legend entry
+        assert_writes_png("empty", &empty, &[], 0);
+        assert_writes_png("no_series", &Figure::default(), &[], 0);
         let single = Figure::new("single", "x", "y").with_series(Series::markers("one", vec![(2.0, 3.0)]));
-        assert_writes_png("single", &single);
+        assert_writes_png("single", &single, &[0], 10);
         let flat = Figure::new("flat", "x", "y").with_series(Series::line("flat", vec![(0.0, 1.0), (1.0, 1.0)]));
-        assert_writes_png("flat", &flat);
+        assert_writes_png("flat", &flat, &[0], 100);
         let gaps = Figure::new("gaps", "x", "y").with_series(Series::line(
             "gaps",
             vec![(0.0, 1.0), (1.0, f64::NAN), (2.0, 2.0), (f64::INFINITY, 0.0), (3.0, 0.5), (4.0, 1.5)],
         ));
-        assert_writes_png("gaps", &gaps);
+        assert_writes_png("gaps", &gaps, &[0], 100);
         let non_positive = Figure::new("log of zero", "x", "y")
             .with_series(Series::markers("zeros", vec![(0.0, 0.0), (-1.0, 1.0)]))
             .log_log();
-        assert_writes_png("log_of_zero", &non_positive);
+        // no positive point: nothing of the series on a log scale but its legend marker
+        assert_writes_png("log_of_zero", &non_positive, &[], 0);
     }
 
     #[test]

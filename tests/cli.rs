@@ -124,10 +124,33 @@ fn short_run_writes_every_output() {
     let xdmf = std::fs::read_to_string(dir.join("eisph.xdmf")).expect("xdmf");
     assert_eq!(xdmf.matches("<Time ").count(), 3, "{xdmf}");
     for plot in ["front", "H_x0"] {
-        let png = std::fs::read(dir.join("plots").join(format!("{plot}.png"))).expect("plot");
-        assert_eq!(&png[1..4], b"PNG");
+        let problems = common::plot_problems(&dir.join("plots").join(format!("{plot}.png")), 200);
+        assert!(problems.is_empty(), "{plot}.png: {problems:?}");
     }
     assert!(!std::fs::read_dir(&dir).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".tmp")));
+}
+
+/// The plot check of [`short_run_writes_every_output`] fails for what is not a plot: a
+/// blank white image, one of a single series colour, and axes with no series drawn.
+#[test]
+fn the_plot_check_rejects_blank_and_one_colour_images() {
+    let dir = scratch("blank-plot");
+    let path = dir.join("blank.png");
+    for colour in [[255u8, 255, 255], [31, 119, 180]] {
+        let file = std::fs::File::create(&path).expect("create png");
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), 800, 500);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.write_header().expect("header").write_image_data(&colour.repeat(800 * 500)).expect("pixels");
+        let problems = common::plot_problems(&path, 200);
+        assert!(problems.iter().any(|p| p.starts_with("1 colours")), "{colour:?}: {problems:?}");
+    }
+    let axes = dir.join("axes.png");
+    eisph::plot::write_png(&axes, &eisph::plot::Figure::new("no data", "t (s)", "x (m)")).expect("write png");
+    let problems = common::plot_problems(&axes, 200);
+    assert_eq!(problems.len(), 1, "{problems:?}");
+    assert!(problems[0].contains("pixels of a series colour"), "{problems:?}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// Nobody reads stdout any more (`eisph run … | head -1`): the run still finishes, writes

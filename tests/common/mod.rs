@@ -302,3 +302,29 @@ pub fn bad_copy(series: &[(f64, f64)], (t0, t1): (f64, f64), step: f64, delay: f
 pub fn onset(series: &[(f64, f64)], threshold: f64) -> Option<f64> {
     series.iter().find(|(_, v)| *v > threshold).map(|(t, _)| *t)
 }
+
+/// Why the PNG file at `path` is not a plot with a series drawn on it (empty: it is one):
+/// fewer than three colours (a blank or one-colour image), or fewer than `min_pixels`
+/// pixels of a saturated colour (largest minus smallest channel at least 60: the palette's
+/// series colours, not the white, black and greys of background, axes, grid and text).
+pub fn plot_problems(path: &Path, min_pixels: usize) -> Vec<String> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().expect("png header");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).expect("png data");
+    let channels = info.color_type.samples();
+    assert!(info.bit_depth == png::BitDepth::Eight && channels >= 3, "{:?} {:?}", info.bit_depth, info.color_type);
+    let pixels: Vec<[u8; 3]> = buf[..info.buffer_size()].chunks(channels).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut colours = pixels.clone();
+    colours.sort_unstable();
+    colours.dedup();
+    let saturated = pixels.iter().filter(|p| p.iter().max().unwrap() - p.iter().min().unwrap() >= 60).count();
+    let mut out = Vec::new();
+    if colours.len() < 3 {
+        out.push(format!("{} colours: {colours:?}", colours.len()));
+    }
+    if saturated < min_pixels {
+        out.push(format!("{saturated} pixels of a series colour, fewer than {min_pixels}"));
+    }
+    out
+}
