@@ -2,7 +2,9 @@
 //! library) and by hdf5-pure, and the XDMF index references exactly what the files hold.
 //!
 //! The h5py check runs the interpreter named by `EISPH_PYTHON` (default `python3`); it
-//! fails when that interpreter or h5py is missing, unless `EISPH_SKIP_PYTHON=1`.
+//! fails, saying how to get one, when that interpreter or h5py is missing: there is no
+//! switch to skip it (`scripts/test`, which CI runs, installs h5py into a venv and sets
+//! `EISPH_PYTHON`).
 
 use eisph::output::SnapshotWriter;
 use eisph_physics::{Kind, Particle, Particles, Vector};
@@ -84,16 +86,12 @@ fn write<const D: usize>(dir: &Path, ps: &Particles<D>) -> (PathBuf, PathBuf) {
     (path, w.index_path())
 }
 
-/// The file as h5py sees it, or `None` when the Python check is switched off.
-fn read_with_h5py(file: &Path, index: &Path) -> Option<Value> {
-    if std::env::var("EISPH_SKIP_PYTHON").is_ok_and(|v| v == "1") {
-        eprintln!("EISPH_SKIP_PYTHON=1: h5py read-back skipped");
-        return None;
-    }
+/// The file as h5py sees it.
+fn read_with_h5py(file: &Path, index: &Path) -> Value {
     let python = std::env::var("EISPH_PYTHON").unwrap_or_else(|_| "python3".into());
     let help = "run scripts/test (it installs h5py into a venv and points EISPH_PYTHON at it), \
-                or set EISPH_PYTHON to an interpreter with h5py and numpy, \
-                or EISPH_SKIP_PYTHON=1 to skip this check";
+                or set EISPH_PYTHON to an interpreter with h5py and numpy \
+                (python3 -m venv target/pyenv && target/pyenv/bin/pip install h5py numpy)";
     let out = Command::new(&python)
         .args(["-c", READ_BACK])
         .arg(file)
@@ -105,7 +103,7 @@ fn read_with_h5py(file: &Path, index: &Path) -> Option<Value> {
         panic!("`{python}` lacks h5py or numpy ({}): {help}", stderr.trim());
     }
     assert!(out.status.success(), "h5py read-back with `{python}` failed:\n{stderr}");
-    Some(serde_json::from_slice(&out.stdout).expect("read-back prints JSON"))
+    serde_json::from_slice(&out.stdout).expect("read-back prints JSON")
 }
 
 fn f64_bits(v: &[f64]) -> Vec<u64> {
@@ -129,9 +127,7 @@ fn roundtrip<const D: usize>() {
     let dir = scratch_dir(&format!("h5py-{D}d"));
     let ps = particles::<D>();
     let (file, index) = write(&dir, &ps);
-    let Some(json) = read_with_h5py(&file, &index) else {
-        return;
-    };
+    let json = read_with_h5py(&file, &index);
     let n = ps.len();
 
     let names: Vec<&str> = json["datasets"].as_object().unwrap().keys().map(String::as_str).collect();
