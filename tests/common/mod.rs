@@ -263,3 +263,68 @@ pub fn mean_fluid_density(out: &Path) -> Vec<(PathBuf, f64)> {
         })
         .collect()
 }
+
+/// (time, value) of the column `name` of a gauges.csv text.
+pub fn gauge_column(csv: &str, name: &str) -> Vec<(f64, f64)> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let k = header.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no {name} in {header:?}"));
+    lines
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|v| v.parse().expect("number")).collect();
+            (f[0], f[k])
+        })
+        .collect()
+}
+
+/// The time mean of `series` (its piecewise linear interpolant, held at its first and last
+/// values outside its span) over [t0, t1]: trapezoids on 10 000 intervals.
+pub fn time_mean(series: &[(f64, f64)], (t0, t1): (f64, f64)) -> f64 {
+    let (first, last) = (series[0].0, series[series.len() - 1].0);
+    let at = |t: f64| eisph::reference::interpolate(series, t.clamp(first, last)).expect("in range");
+    let n = 10_000;
+    let dt = (t1 - t0) / n as f64;
+    (0..n).map(|k| 0.5 * (at(t0 + dt * k as f64) + at(t0 + dt * (k + 1) as f64))).sum::<f64>() / n as f64
+}
+
+/// The bad series an accuracy check must reject, made from a measured `series` and sampled
+/// every `step` over [t0, t1] as a gauge would be: a copy `delay` late (the measurement's
+/// first value before it starts), or, with `constant`, its [`time_mean`] over [t0, t1].
+pub fn bad_copy(series: &[(f64, f64)], (t0, t1): (f64, f64), step: f64, delay: f64, constant: bool) -> Vec<(f64, f64)> {
+    let (first, last) = (series[0].0, series[series.len() - 1].0);
+    let at = |t: f64| eisph::reference::interpolate(series, t.clamp(first, last)).expect("in range");
+    let mean = time_mean(series, (t0, t1));
+    let n = ((t1 - t0) / step).floor() as usize;
+    (0..=n).map(|k| t0 + step * k as f64).map(|t| (t, if constant { mean } else { at(t - delay) })).collect()
+}
+
+/// First time `series` exceeds `threshold`.
+pub fn onset(series: &[(f64, f64)], threshold: f64) -> Option<f64> {
+    series.iter().find(|(_, v)| *v > threshold).map(|(t, _)| *t)
+}
+
+/// Why the PNG file at `path` is not a plot with a series drawn on it (empty: it is one):
+/// fewer than three colours (a blank or one-colour image), or fewer than `min_pixels`
+/// pixels of a saturated colour (largest minus smallest channel at least 60: the palette's
+/// series colours, not the white, black and greys of background, axes, grid and text).
+pub fn plot_problems(path: &Path, min_pixels: usize) -> Vec<String> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().expect("png header");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).expect("png data");
+    let channels = info.color_type.samples();
+    assert!(info.bit_depth == png::BitDepth::Eight && channels >= 3, "{:?} {:?}", info.bit_depth, info.color_type);
+    let pixels: Vec<[u8; 3]> = buf[..info.buffer_size()].chunks(channels).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut colours = pixels.clone();
+    colours.sort_unstable();
+    colours.dedup();
+    let saturated = pixels.iter().filter(|p| p.iter().max().unwrap() - p.iter().min().unwrap() >= 60).count();
+    let mut out = Vec::new();
+    if colours.len() < 3 {
+        out.push(format!("{} colours: {colours:?}", colours.len()));
+    }
+    if saturated < min_pixels {
+        out.push(format!("{saturated} pixels of a series colour, fewer than {min_pixels}"));
+    }
+    out
+}
