@@ -186,18 +186,19 @@ enum Command {
 /// Exit code for a user's mistake in the input.
 const BAD_INPUT: u8 = 2;
 
-/// A run a signal ended after its checkpoint: the exit code is the shell's for the signal
-/// (128 + its number), so a batch script sees the run did not finish.
+/// An end already reported on stderr, with its exit code: a run a signal ended after its
+/// checkpoint (the shell's code for the signal, 128 + its number, so a batch script sees
+/// the run did not finish), or a fault with its note.
 #[derive(Debug, thiserror::Error)]
-#[error("interrupted")]
-struct Interrupted(u8);
+#[error("reported")]
+struct Reported(u8);
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
-            ExitCode::from(e.downcast_ref::<Interrupted>().map_or(1, |i| i.0))
+        Err(e) if e.downcast_ref::<Reported>().is_some() => {
+            ExitCode::from(e.downcast_ref::<Reported>().map_or(1, |i| i.0))
         }
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -335,16 +336,21 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             };
             eisph::run::check_out(&opts)?;
             eisph::signals::install();
-            let summary = run(&scene, &opts).inspect_err(|_| {
-                if out.join("checkpoints").join("manifest.json").is_file() {
+            let summary = match run(&scene, &opts) {
+                Err(e @ (RunError::Fault(_) | RunError::Solver(_) | RunError::ThroughWall { .. }))
+                    if out.join("checkpoints").join("manifest.json").is_file() =>
+                {
+                    eprintln!("error: {e}");
                     eprintln!(
                         "note: the run's newest complete checkpoint is kept in {}; continue with: eisph run {} --restart {}",
                         out.join("checkpoints").display(),
                         scene.path.display(),
                         out.display()
                     );
+                    return Err(Reported(1).into());
                 }
-            })?;
+                result => result?,
+            };
             let Some(summary) = summary else { return Ok(()) };
             if let Some(signal) = &summary.interrupted {
                 let at = summary.last_checkpoint.as_ref().map_or(String::new(), |c| format!(" in {}", c.display()));
@@ -356,7 +362,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     summary.scene,
                     out.display()
                 );
-                return Err(Interrupted(if signal == "SIGINT" { 130 } else { 143 }).into());
+                return Err(Reported(if signal == "SIGINT" { 130 } else { 143 }).into());
             }
             for w in check::warnings(&scene) {
                 eprintln!("warning: {w}");

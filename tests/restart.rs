@@ -309,3 +309,29 @@ fn bad_restarts_and_a_used_folder_are_refused_and_change_nothing() {
     assert_eq!(common::snapshots(&out).len(), 2, "the new run's snapshots only (start and end)");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping_its_checkpoint() {
+    let f = scene("dam_break_2d", "faults", &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 3"), ("sweeps", "1")]);
+    let dir = scratch("faults");
+    let out = dir.join("run");
+    let o = eisph(&["run", f.0.to_str().unwrap(), "--out", out.to_str().unwrap(), "--checkpoint-every", "20", "--quiet"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let warnings = err.lines().filter(|l| l.starts_with("warning:") && l.contains("ISPH solve stopped")).count();
+    assert_eq!(warnings, 3, "the first unconverged steps are each warned about: {err}");
+    assert!(err.contains("step 50 ") && err.contains("max_iterations = 3"), "what and where: {err}");
+    assert!(err.contains("checkpoint is kept") && err.contains("--restart"), "{err}");
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("checkpoints/manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["checkpoints"][0]["step"], 40, "the last checkpoint before the fault");
+    for s in common::snapshots(&out) {
+        assert!(common::read_fluid(&s).finite, "{}: nothing non-finite", s.display());
+    }
+    let gauges = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
+    assert!(!gauges.to_lowercase().contains("nan") && !gauges.contains("inf"), "no non-finite gauge value");
+    assert!(!out.join("summary.json").exists(), "a failed run writes no summary of a finished one");
+    std::fs::remove_dir_all(&dir).ok();
+}
