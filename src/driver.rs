@@ -238,6 +238,8 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     pub last_checkpoint: Option<PathBuf>,
     /// The step the run continued from, if it was restarted.
     pub restarted_at: Option<u64>,
+    /// The step of the newest checkpoint, written or continued from.
+    checkpointed_at: Option<u64>,
     checkpoints: Option<Checkpointing>,
     /// Observer states of the checkpoint this run continues from, until the loop starts.
     resumed: Option<BTreeMap<String, Vec<u8>>>,
@@ -404,6 +406,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             interrupted: None,
             last_checkpoint: None,
             restarted_at: None,
+            checkpointed_at: None,
             checkpoints,
             resumed: None,
             segment_start: Instant::now(),
@@ -413,7 +416,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             balancer.resume(s.balancer, same_grid);
             (run.inflow, run.traffic, run.step_seconds, run.wall_before) =
                 (s.inflow, s.traffic, s.step_seconds, s.wall_seconds);
-            run.restarted_at = Some(l.entry.step);
+            (run.restarted_at, run.checkpointed_at) = (Some(l.entry.step), Some(l.entry.step));
             run.resumed = Some(s.observers);
         }
         run.balancer = balancer;
@@ -546,6 +549,10 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 break;
             }
         }
+        // the end state too, so that a finished run can be taken further (`--end-time`)
+        if self.checkpoints.is_some() && self.checkpointed_at != Some(self.solver.steps()) {
+            self.checkpoint(observers)?;
+        }
         for o in observers.iter_mut() {
             o.finish(self)?;
         }
@@ -625,6 +632,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         if let Some(c) = self.checkpoints.as_mut() {
             c.last = Instant::now();
         }
+        self.checkpointed_at = Some(step);
         Ok(())
     }
 

@@ -127,9 +127,7 @@ fn stopped_and_continued(
     assert_eq!(first["steps"], half);
     ok(&["run", s, "--restart", &out(&split), "--steps", &steps_s, "--ranks", &r1, "--threads", "1", "--quiet"]);
     let second = summary(&split);
-    // the newest checkpoint: the last multiple of `every` (a run that went on past it
-    // rewinds, and writes again what it wrote after it)
-    assert_eq!(second["restarted_from_step"], half / every * every, "{tag}: continued from the newest checkpoint");
+    assert_eq!(second["restarted_from_step"], half, "{tag}: continued from the end state");
     assert_eq!(second["steps"], steps);
     assert_eq!(second["parallel"]["ranks"], ranks.1);
     assert_eq!(second["particles"], summary(&straight)["particles"], "{tag}: the same particle counts");
@@ -151,6 +149,22 @@ fn a_restart_on_three_ranks_and_from_two_ranks_to_three_writes_the_same_bits() {
     let f = scene("dam_break_2d", "three", &[]);
     stopped_and_continued(&f.0, "three", 400, 200, 200, (3, 3));
     stopped_and_continued(&f.0, "two-to-three", 400, 200, 70, (2, 3));
+}
+
+#[test]
+fn a_finished_run_is_taken_further_with_the_bits_of_a_longer_one() {
+    let f = scene("dam_break_2d", "further", &[]);
+    let s = f.0.to_str().unwrap();
+    let dir = scratch("further");
+    let (long, short) = (dir.join("long"), dir.join("short"));
+    ok(&["run", s, "--out", long.to_str().unwrap(), "--end-time", "0.06", "--threads", "1", "--quiet"]);
+    ok(&["run", s, "--out", short.to_str().unwrap(), "--end-time", "0.03", "--threads", "1", "--quiet"]);
+    let at = summary(&short)["steps"].as_u64().unwrap();
+    let o = short.to_str().unwrap();
+    ok(&["run", s, "--restart", o, "--end-time", "0.06", "--ranks", "2", "--threads", "1", "--quiet"]);
+    assert_eq!(summary(&short)["restarted_from_step"], at, "from the end state of the shorter run");
+    assert_same_outputs(&long, &short, "taken further");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -180,41 +194,63 @@ fn spawn(args: &[&str]) -> Child {
     eisph(args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().expect("eisph starts")
 }
 
+/// The newest checkpoint's step in `out`, if a manifest names one.
+fn newest_checkpoint(out: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(out.join("checkpoints").join("manifest.json")).ok()?;
+    let m: serde_json::Value = serde_json::from_str(&text).ok()?;
+    m["checkpoints"][0]["step"].as_u64()
+}
+
 #[test]
 fn a_run_killed_ten_times_ends_with_the_bits_of_one_never_killed() {
-    let f = scene("dam_break_2d", "kill", &[]);
+    let f = scene("dam_break_2d", "kill", &[("end_time_s", "0.6")]);
     let s = f.0.to_str().unwrap();
     let dir = scratch("kill");
     let (straight, killed) = (dir.join("straight"), dir.join("killed"));
-    let steps = "1500";
+    let steps = "2500";
     ok(&["run", s, "--out", straight.to_str().unwrap(), "--steps", steps, "--threads", "1", "--quiet"]);
     let k = killed.to_str().unwrap();
     let mut rng = Lcg(20261215);
     let (mut kills, mut restarts) = (0, 0);
     while kills < 10 {
-        let restart = killed.join("checkpoints").join("manifest.json").exists();
-        let mode = if restart { ["--restart", k] } else { ["--out", k] };
-        let fresh = if restart { None } else { Some("--overwrite") };
+        let from = newest_checkpoint(&killed);
+        let mode = if from.is_some() { ["--restart", k] } else { ["--out", k] };
+        let fresh = if from.is_some() { None } else { Some("--overwrite") };
         let args: Vec<&str> = ["run", s, "--steps", steps, "--checkpoint-every", "40", "--threads", "1", "--quiet"]
             .into_iter()
             .chain(mode)
             .chain(fresh)
             .collect();
         let mut child = spawn(&args);
-        std::thread::sleep(Duration::from_secs_f64(0.25 + 1.0 * rng.next()));
+        // a random moment: the first kill within the set-up or the first steps; then after
+        // 1–3 more checkpoints (whatever the machine's speed) and a random 0–80 ms, which
+        // falls in a step, a snapshot or a checkpoint being written
+        if kills == 0 {
+            std::thread::sleep(Duration::from_secs_f64(0.05 + 0.3 * rng.next()));
+        } else {
+            let wanted = from.unwrap_or(0) + 40 * (1 + (3.0 * rng.next()) as u64);
+            let started = Instant::now();
+            while newest_checkpoint(&killed).is_none_or(|s| s < wanted) && child.try_wait().unwrap().is_none() {
+                assert!(started.elapsed() < Duration::from_secs(120), "no checkpoint at step {wanted}");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            std::thread::sleep(Duration::from_secs_f64(0.08 * rng.next()));
+        }
         match child.try_wait().unwrap() {
             Some(status) => panic!("the run ended ({status}) before its kill: make it longer"),
             None => {
                 child.kill().unwrap(); // SIGKILL
                 child.wait().unwrap();
                 kills += 1;
-                restarts += usize::from(restart);
+                restarts += usize::from(from.is_some());
             }
         }
     }
     assert!(restarts >= 5, "most kills hit a restarted run ({restarts} of {kills})");
+    let before = newest_checkpoint(&killed);
     ok(&["run", s, "--restart", k, "--steps", steps, "--threads", "1", "--quiet"]);
-    assert_eq!(summary(&killed)["steps"], 1500);
+    assert!(before.is_some_and(|b| b > 200), "the killed runs got on ({before:?})");
+    assert_eq!(summary(&killed)["steps"], 2500);
     assert_same_outputs(&straight, &killed, "killed ten times");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -305,7 +341,12 @@ fn bad_restarts_and_a_used_folder_are_refused_and_change_nothing() {
     ok(&["run", s, "--out", o, "--steps", "10", "--overwrite", "--quiet"]);
     assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "mine");
     assert_eq!(summary(&out)["steps"], 10);
-    assert!(!out.join("checkpoints").exists(), "the old run's checkpoints are gone");
+    let kept: Vec<String> = std::fs::read_dir(out.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(kept.len(), 2, "the old run's checkpoints are gone: {kept:?}");
+    assert!(kept.contains(&"step-0000000010".to_string()), "the new run's end state: {kept:?}");
     assert_eq!(common::snapshots(&out).len(), 2, "the new run's snapshots only (start and end)");
     std::fs::remove_dir_all(&dir).ok();
 }
