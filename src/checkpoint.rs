@@ -170,11 +170,9 @@ pub fn first_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<
                 _ => Some(k.clone()),
             })
         }
-        (Array(x), Array(y)) if x.len() == y.len() => x
-            .iter()
-            .zip(y)
-            .enumerate()
-            .find_map(|(i, (p, q))| first_difference(p, q).map(|d| if d.is_empty() { format!("[{i}]") } else { format!("[{i}].{d}") })),
+        (Array(x), Array(y)) if x.len() == y.len() => x.iter().zip(y).enumerate().find_map(|(i, (p, q))| {
+            first_difference(p, q).map(|d| if d.is_empty() { format!("[{i}]") } else { format!("[{i}].{d}") })
+        }),
         _ => (a != b).then(String::new),
     }
 }
@@ -340,7 +338,13 @@ fn load_entry<const D: usize>(dir: &Path, entry: &Entry) -> Result<Loaded<D>, Ch
         if bytes.len() as u64 != f.bytes || crc32fast::hash(&bytes) != f.crc32 {
             return Err(CheckpointError::Damaged {
                 path,
-                why: format!("{} bytes and CRC {:08x} where the manifest says {} and {:08x}", bytes.len(), crc32fast::hash(&bytes), f.bytes, f.crc32),
+                why: format!(
+                    "{} bytes and CRC {:08x} where the manifest says {} and {:08x}",
+                    bytes.len(),
+                    crc32fast::hash(&bytes),
+                    f.bytes,
+                    f.crc32
+                ),
             });
         }
         if f.name == STATE {
@@ -431,9 +435,15 @@ mod tests {
         let folder = folder_of(out, step);
         let files = vec![
             write_file(&folder, &rank_file(0), &encode_particles(ps, ps.len(), 0)).unwrap(),
-            write_file(&folder, STATE, &encode_state(&RunState { solver: SolverState { steps: step, ..state().solver }, ..state() })).unwrap(),
+            write_file(
+                &folder,
+                STATE,
+                &encode_state(&RunState { solver: SolverState { steps: step, ..state().solver }, ..state() }),
+            )
+            .unwrap(),
         ];
-        let entry = Entry { folder: folder.file_name().unwrap().to_string_lossy().into(), step, time_s: 0.1, ranks: 1, files };
+        let entry =
+            Entry { folder: folder.file_name().unwrap().to_string_lossy().into(), step, time_s: 0.1, ranks: 1, files };
         commit(out, entry.clone()).unwrap();
         entry
     }

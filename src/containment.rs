@@ -454,7 +454,16 @@ impl Tracker {
     /// A tracker continued from a checkpoint's [`Self::merged`] on rank 0; the other ranks
     /// start with no ids of their own but the same combined figures.
     pub fn resumed(saved: Tracker, root: bool) -> Tracker {
-        if root { saved } else { Tracker { ever_through: BTreeSet::new(), ever_outside: BTreeSet::new(), ever_over: BTreeSet::new(), ..saved } }
+        if root {
+            saved
+        } else {
+            Tracker {
+                ever_through: BTreeSet::new(),
+                ever_outside: BTreeSet::new(),
+                ever_over: BTreeSet::new(),
+                ..saved
+            }
+        }
     }
 }
 

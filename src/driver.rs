@@ -197,7 +197,8 @@ pub fn encode_state<T: Serialize>(state: &T) -> Vec<u8> {
 
 /// An observer's state from a checkpoint ([`encode_state`]).
 pub fn decode_state<T: serde::de::DeserializeOwned>(key: &str, bytes: &[u8]) -> Result<T, RunError> {
-    ciborium::from_reader(bytes).map_err(|e| RunError::Invariant(format!("checkpoint: the state of `{key}` does not decode: {e}")))
+    ciborium::from_reader(bytes)
+        .map_err(|e| RunError::Invariant(format!("checkpoint: the state of `{key}` does not decode: {e}")))
 }
 
 /// One rank's run: its subdomain's solver, its link to the other ranks, the scene's
@@ -332,7 +333,8 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         solver.set_inflow(built.inflow);
         solver.set_moving_walls(wall_set.moving());
         if let Some(l) = &loaded {
-            let mismatch = |why: String| CheckpointError::Mismatch { dir: cfg.restart.clone().unwrap_or_default(), why };
+            let mismatch =
+                |why: String| CheckpointError::Mismatch { dir: cfg.restart.clone().unwrap_or_default(), why };
             solver.restore_state(&l.state.solver).map_err(|e| mismatch(e.to_string()))?;
             let fits = match (growth.as_mut(), &l.state.tiles) {
                 (Some(g), Some(bits)) => g.resume(bits),

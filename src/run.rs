@@ -637,7 +637,9 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for ContainmentCheck {
                 run.domain.lo.0, run.domain.hi.0
             );
             if self.on_failure == OnFailure::Error {
-                return Err(RunError::Fault(format!("{text}, and the scene's [checks] walls = \"error\" stops the run")));
+                return Err(RunError::Fault(format!(
+                    "{text}, and the scene's [checks] walls = \"error\" stops the run"
+                )));
             }
             if run.rank() == 0 {
                 self.bar.suspend(|| eprintln!("warning: {text}; summary.json counts them"));

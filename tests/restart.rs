@@ -132,7 +132,11 @@ fn stopped_and_continued(
     assert_eq!(second["parallel"]["ranks"], ranks.1);
     assert_eq!(second["particles"], summary(&straight)["particles"], "{tag}: the same particle counts");
     assert_eq!(second["snapshots"], summary(&straight)["snapshots"], "{tag}: the snapshots counted across the restart");
-    assert_eq!(second["containment"], summary(&straight)["containment"], "{tag}: containment counted across the restart");
+    assert_eq!(
+        second["containment"],
+        summary(&straight)["containment"],
+        "{tag}: containment counted across the restart"
+    );
     assert_same_outputs(&straight, &split, tag);
     std::fs::remove_dir_all(&dir).ok();
     second
@@ -353,12 +357,17 @@ fn bad_restarts_and_a_used_folder_are_refused_and_change_nothing() {
 
 #[test]
 fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping_its_checkpoint() {
-    let f = scene("dam_break_2d", "faults", &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 3"), ("sweeps", "1")]);
+    let f = scene(
+        "dam_break_2d",
+        "faults",
+        &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 3"), ("sweeps", "1")],
+    );
     let dir = scratch("faults");
     let out = dir.join("run");
-    let o = eisph(&["run", f.0.to_str().unwrap(), "--out", out.to_str().unwrap(), "--checkpoint-every", "20", "--quiet"])
-        .output()
-        .unwrap();
+    let o =
+        eisph(&["run", f.0.to_str().unwrap(), "--out", out.to_str().unwrap(), "--checkpoint-every", "20", "--quiet"])
+            .output()
+            .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     let warnings = err.lines().filter(|l| l.starts_with("warning:") && l.contains("ISPH solve stopped")).count();

@@ -92,8 +92,7 @@ impl<const D: usize> Solver<D> {
             ..StepStats::default()
         };
         let c = s.sweeps;
-        self.sweep_count =
-            SweepCount { last: c.last, total: c.total, fewest: c.fewest, most: c.most, steps: c.steps };
+        self.sweep_count = SweepCount { last: c.last, total: c.total, fewest: c.fewest, most: c.most, steps: c.steps };
         self.solve_iterations = s.solve_iterations;
         self.last_solve = SolveReport { iterations: s.last_solve_iterations, residual: s.last_solve_residual };
         self.wcsph_ready = s.wcsph_ready;
