@@ -116,6 +116,120 @@ fn long_wave_epsilon(scene: &Scene) -> f64 {
     k * k / c.a0.max(f64::MIN_POSITIVE)
 }
 
+/// Particle counts and memory from the lattice alone, before any particle is built or
+/// visited: every fluid block's sites (obstacles not taken out), the box walls' shells
+/// exactly, polygons, the site's box and its buildings from their surfaces × the boundary
+/// layers (meshes are not read). [`bytes_per_particle`] prices each one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub fluid: f64,
+    pub walls: f64,
+    pub bytes_per_particle: usize,
+}
+
+impl Estimate {
+    pub fn particles(&self) -> f64 {
+        self.fluid + self.walls
+    }
+
+    pub fn bytes(&self) -> f64 {
+        self.particles() * self.bytes_per_particle as f64
+    }
+}
+
+/// The closed-form [`Estimate`] of a scene (valid scenes: boxes have `dimension` values).
+pub fn estimate(scene: &Scene) -> Estimate {
+    match scene.simulation.dimension {
+        2 => estimate_dim::<2>(scene),
+        _ => estimate_dim::<3>(scene),
+    }
+}
+
+fn estimate_dim<const D: usize>(scene: &Scene) -> Estimate {
+    let params = setup::params(scene);
+    let dx = params.dx;
+    let support = params.kernel(D).support();
+    let l = eisph_physics::geometry::wall_layers(support, dx) as f64;
+    // n = round(len/dx), at least 1, as [`eisph_physics::geometry::Aabb::lattice_dims`]
+    let dims =
+        |min: &[f64], max: &[f64]| -> Vec<f64> { (0..D).map(|a| ((max[a] - min[a]) / dx).round().max(1.0)).collect() };
+    let fluid = scene.fluid_blocks.iter().map(|b| dims(&b.min_m, &b.max_m).iter().product::<f64>()).sum();
+    let mut walls = 0.0;
+    for w in &scene.walls {
+        match w.kind {
+            crate::scene::WallKind::Tank => {
+                // the shell of layers below and beside the interior, open at the top
+                let n = dims(&w.min_m, &w.max_m);
+                let outer: f64 = (0..D - 1).map(|a| n[a] + 2.0 * l).product::<f64>() * (n[D - 1] + l);
+                walls += outer - n.iter().product::<f64>();
+            }
+            crate::scene::WallKind::Obstacle | crate::scene::WallKind::Piston => {
+                // the box less its core deeper than the layers (on the floor: none below)
+                let n = dims(&w.min_m, &w.max_m);
+                let core: f64 =
+                    (0..D - 1).map(|a| (n[a] - 2.0 * l).max(0.0)).product::<f64>() * (n[D - 1] - l).max(0.0);
+                walls += n.iter().product::<f64>() - core;
+            }
+            crate::scene::WallKind::Polygon => {
+                let v = &w.vertices_m;
+                let perimeter: f64 = (0..v.len())
+                    .map(|k| {
+                        let (a, b) = (&v[k], &v[(k + 1) % v.len()]);
+                        a.iter().zip(b.iter()).map(|(p, q)| (p - q) * (p - q)).sum::<f64>().sqrt()
+                    })
+                    .sum();
+                walls += (perimeter / dx + 2.0 * l * v.len() as f64) * l;
+            }
+        }
+    }
+    if let Some(site) = &scene.site {
+        let e: Vec<f64> = (0..3).map(|a| site.max_m[a] - site.min_m[a]).collect();
+        // floor (or terrain) and the four sides
+        let mut area = e[0] * e[1] + 2.0 * (e[0] + e[1]) * e[2];
+        for b in &site.buildings {
+            let f = &b.footprint_m;
+            let perimeter: f64 = (0..f.len())
+                .map(|k| {
+                    let (p, q) = (f[k], f[(k + 1) % f.len()]);
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt()
+                })
+                .sum();
+            let plan: f64 = 0.5
+                * (0..f.len())
+                    .map(|k| f[k][0] * f[(k + 1) % f.len()][1] - f[(k + 1) % f.len()][0] * f[k][1])
+                    .sum::<f64>()
+                    .abs();
+            // outer and inner faces of the walls, both faces of every slab
+            area += 2.0 * perimeter * b.height_m + 2.0 * (b.floors as f64 + 1.0) * plan;
+        }
+        walls += area / (dx * dx) * l;
+    }
+    let neighbours = lattice_neighbours(support, dx, D);
+    Estimate { fluid, walls, bytes_per_particle: bytes_per_particle::<D>(neighbours) }
+}
+
+/// What `eisph check` prints of a scene too large to count site by site: the closed-form
+/// [`Estimate`].
+pub fn estimate_report(scene: &Scene) -> String {
+    let e = estimate(scene);
+    let mut r = String::new();
+    let _ = writeln!(r, "scene        {} ({}-D)", scene.path.display(), scene.simulation.dimension);
+    let _ = writeln!(
+        r,
+        "particles    ~{:.3e} fluid, ~{:.3e} wall and dummy, ~{:.3e} in all (from the lattice, not built)",
+        e.fluid,
+        e.walls,
+        e.particles()
+    );
+    let _ = writeln!(
+        r,
+        "memory       ~{:.1} GiB ({} bytes per particle: state, scratch, neighbour lists)",
+        e.bytes() / (1024.0 * 1024.0 * 1024.0),
+        e.bytes_per_particle
+    );
+    r
+}
+
 /// The report `eisph check` prints.
 pub fn report(scene: &Scene) -> Result<String, SetupError> {
     match scene.simulation.dimension {

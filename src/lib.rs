@@ -12,6 +12,7 @@ pub mod inflow;
 pub mod inflow_spec;
 pub mod output;
 pub mod plot;
+pub mod preflight;
 pub mod pressure_error;
 pub mod reference;
 pub mod run;

@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 use eisph::check;
 use eisph::driver::RunError;
+use eisph::preflight::{self, Limits};
 use eisph::run::{RunOptions, run};
 use eisph::scene::{Balance, Scene};
 use eisph_ranks::Split;
@@ -179,14 +180,8 @@ fn main() -> ExitCode {
             let bad_input = e.downcast_ref::<eisph::scene::SceneError>().is_some()
                 || e.downcast_ref::<eisph::setup::SetupError>().is_some()
                 || e.downcast_ref::<check::CheckError>().is_some()
-                || matches!(
-                    e.downcast_ref::<eisph::study::StudyError>(),
-                    Some(
-                        eisph::study::StudyError::Vary(_)
-                            | eisph::study::StudyError::Input { .. }
-                            | eisph::study::StudyError::Scene(_)
-                    )
-                )
+                || e.downcast_ref::<preflight::Refusal>().is_some()
+                || e.downcast_ref::<eisph::study::StudyError>().is_some_and(|e| e.bad_input())
                 || e.downcast_ref::<eisph::stress::StressError>().is_some_and(|e| e.bad_input())
                 || matches!(
                     e.downcast_ref::<RunError>(),
@@ -244,6 +239,13 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let scene = Scene::load(&scene)?;
             positive("--end-time", end_time)?;
             at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
+            preflight::threads("--threads", threads)?;
+            preflight::ranks(ranks)?;
+            preflight::steps("--steps", steps)?;
+            preflight::pin(pin)?;
+            if let Some(t) = &trace {
+                preflight::writable("--trace", t)?;
+            }
             if rebalance_every == Some(0) {
                 return Err(check::CheckError::new("--rebalance-every", "must be at least 1 step").into());
             }
@@ -259,6 +261,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 )
                 .into());
             }
+            preflight::scene(&scene, &Limits::of_machine()?, end_time)?;
             let out = out.unwrap_or_else(|| {
                 PathBuf::from("out")
                     .join(scene.path.file_stem().map(|s| s.to_os_string()).unwrap_or_else(|| "run".into()))
@@ -331,8 +334,11 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 }
             };
             at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
+            preflight::threads("--threads", threads)?;
+            preflight::ranks(ranks)?;
             let out = out.unwrap_or_else(|| eisph::study::default_out(&scene));
-            let cfg = eisph::study::StudyConfig { ranks, threads, progress: !quiet };
+            let limits = Limits::of_machine()?;
+            let cfg = eisph::study::StudyConfig { ranks, threads, progress: !quiet, limits };
             let Some(outcomes) = eisph::study::study(&scene, &vary, &metric, window, &out, &cfg)? else {
                 return Ok(());
             };
@@ -368,7 +374,10 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             out,
         } => {
             at_least_one(&[("--ranks", ranks)])?;
+            preflight::threads("--threads", threads)?;
+            preflight::ranks(ranks)?;
             let scene = Scene::load(&scene)?;
+            preflight::scene(&scene, &Limits::of_machine()?, end_time)?;
             let out = out.unwrap_or_else(|| eisph::stress::default_out(&scene));
             let length = match steps {
                 Some(n) => eisph::stress::Length::Steps(n),
@@ -406,6 +415,13 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             if let Some(dx) = dx {
                 scene.simulation.dx_m = dx;
             }
+            // too large to count site by site: the closed-form estimate, then the refusal
+            let limits = Limits::of_machine()?;
+            if let Err(e) = preflight::memory(&scene, &limits) {
+                let _ = std::io::stdout().write_all(check::estimate_report(&scene).as_bytes());
+                return Err(e.into());
+            }
+            preflight::scene(&scene, &limits, None)?;
             let _ = std::io::stdout().write_all(check::report(&scene)?.as_bytes());
             Ok(())
         }

@@ -348,6 +348,9 @@ fn default_tolerance() -> f64 {
     1.0e-6
 }
 
+/// The fewest BiCGStab iterations an ISPH solve may be capped at.
+pub const MIN_ISPH_ITERATIONS: usize = 10;
+
 fn default_max_iterations() -> usize {
     1000
 }
@@ -420,6 +423,11 @@ pub enum TimeStep {
         force: f64,
         max_s: f64,
     },
+}
+
+/// The adaptive time step's (cfl, viscous, force) when a scene gives none.
+pub fn adaptive_defaults() -> (f64, f64, f64) {
+    (default_cfl(), default_viscous(), default_force())
 }
 
 fn default_cfl() -> f64 {
@@ -754,8 +762,15 @@ impl Scene {
                 format!("{} is outside 0 … 1 (a relative residual)", p.tolerance),
             ));
         }
-        if p.max_iterations == 0 {
-            return Err(invalid("pressure.max_iterations", "must be at least 1"));
+        if p.max_iterations < MIN_ISPH_ITERATIONS {
+            return Err(invalid(
+                "pressure.max_iterations",
+                format!(
+                    "{} is below {MIN_ISPH_ITERATIONS}: a few BiCGStab iterations leave the pressure far from solved \
+                     (a solve to 1e-6 takes tens to hundreds); few sweeps per step is solver = \"eisph\"",
+                    p.max_iterations
+                ),
+            ));
         }
         if let Some(c) = p.sound_speed_m_s {
             positive("pressure.sound_speed_m_s", c)?;

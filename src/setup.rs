@@ -259,6 +259,7 @@ pub fn fluid_sites<const D: usize>(
     for (i, f) in scene.fluid_blocks.iter().enumerate() {
         let mut wrong: Option<(Vector<D>, usize)> = None;
         let mut scratch = Vec::new();
+        let mut made = 0u64;
         let bx = aabb::<D>(&f.min_m, &f.max_m);
         let sites = block_sites(&bx, dx, |li, x| {
             if obstacles.iter().any(|e| e.contains(x)) || polygons.iter().any(|p| p.contains([x[0], x[D - 1]])) {
@@ -274,6 +275,7 @@ pub fn fluid_sites<const D: usize>(
                     }
                 }
             }
+            made += 1;
             visit(base + li, x);
         })
         .map_err(|source| SetupError::Geometry {
@@ -293,6 +295,12 @@ pub fn fluid_sites<const D: usize>(
                     x[1],
                     x[D - 1]
                 ),
+            )));
+        }
+        if made == 0 {
+            return Err(SetupError::Scene(scene.error_at(
+                &format!("fluid_block[{i}]"),
+                format!("fluid_block[{i}] holds no water: every site of it lies inside a wall, obstacle or solid"),
             )));
         }
         base += sites;

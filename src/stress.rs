@@ -37,7 +37,7 @@
 use crate::check::CheckError;
 use crate::driver::{Control, KnockOn, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::output::{OutputError, write_atomic};
-use crate::scene::{FluidBlock, Scene, TimeStep, WallKind};
+use crate::scene::{Scene, TimeStep};
 use crate::setup::{self, Domain, SetupError};
 use eisph_physics::{Kind, Particles, Solver, SolverError, StepStats};
 use eisph_runtime::{Comm, LocalComm};
@@ -59,6 +59,13 @@ pub const SPEED_BOUND: f64 = 10.0;
 /// 0.06 % of the fluid); in dam_break_2d at a/20 (800 fluid particles) 1 at the adaptive
 /// Δt and at fixed Δt = 1.1e-3 s, 10 at 2.5e-3 s, 100 at 7e-3 s.
 pub const GUARD_SHARE: f64 = 0.01;
+
+/// The most bisections of `--dt-search` (60 halvings in log of a bracket of any width
+/// reach [`BRACKET_RESOLUTION`]).
+pub const MAX_BISECTIONS: usize = 60;
+
+/// A bisection stops when HI/LO − 1 is below this: Δt no longer changes.
+pub const BRACKET_RESOLUTION: f64 = 1e-12;
 
 /// Fluid shallower than this many dx is left out of the pressure noise (the free-surface
 /// rows, where p is clamped and the ghost surface acts).
@@ -169,8 +176,9 @@ impl StressOptions {
         if let Some(e) = self.max_ke {
             positive("--max-ke", e)?;
         }
-        if let Some(a) = self.alphas.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
-            return Err(CheckError::new("--alpha", format!("must be zero or positive, not {a}")));
+        // the range of the scene's pressure.alpha
+        if let Some(a) = self.alphas.iter().find(|a| !(0.0..=1.0).contains(*a)) {
+            return Err(CheckError::new("--alpha", format!("{a} is outside 0 … 1 (as pressure.alpha)")));
         }
         if self.sweeps.contains(&0) {
             return Err(CheckError::new("--sweeps", "must be at least 1"));
@@ -181,6 +189,30 @@ impl StressOptions {
             if lo >= hi {
                 return Err(CheckError::new("--dt-search", format!("want LO < HI, not {lo} ≥ {hi}")));
             }
+            if let Length::Until(t) = self.length
+                && t / lo > crate::preflight::MAX_STEPS
+            {
+                return Err(CheckError::new(
+                    "--dt-search",
+                    format!(
+                        "LO = {lo:e} s makes {:.3e} steps to t = {t} s, more than {:.0e}",
+                        t / lo,
+                        crate::preflight::MAX_STEPS
+                    ),
+                ));
+            }
+        }
+        if self.bisections > MAX_BISECTIONS {
+            return Err(CheckError::new(
+                "--bisections",
+                format!(
+                    "{} is more than {MAX_BISECTIONS}: the bracket is down to the last bits of f64 long before",
+                    self.bisections
+                ),
+            ));
+        }
+        if self.dump_steps == Some(0) {
+            return Err(CheckError::new("--dump-failure", "must be at least 1 step"));
         }
         if self.threads == Some(0) {
             return Err(CheckError::new("--threads", "must be at least 1"));
@@ -519,6 +551,10 @@ pub fn bisect(
     }
     for _ in 0..bisections {
         let mid = (lo * hi).sqrt();
+        // the bracket no longer shrinks: further trials would run the same Δt again
+        if hi / lo - 1.0 < BRACKET_RESOLUTION || mid <= lo || mid >= hi {
+            break;
+        }
         match trial(mid)?.failure {
             None => {
                 lo = mid;
@@ -913,19 +949,6 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Checks<D> {
     }
 }
 
-/// The surface H_s of still water: a single fluid block filling a tank's horizontal extent.
-fn still_surface(scene: &Scene) -> Option<f64> {
-    let d = scene.simulation.dimension;
-    let [block]: &[FluidBlock; 1] = scene.fluid_blocks.as_slice().try_into().ok()?;
-    let tol = 0.5 * scene.simulation.dx_m;
-    let fills = |min: &[f64], max: &[f64]| {
-        (0..d - 1).all(|k| (min[k] - block.min_m[k]).abs() < tol && (max[k] - block.max_m[k]).abs() < tol)
-    };
-    let filled = scene.walls.iter().any(|w| w.kind == WallKind::Tank && fills(&w.min_m, &w.max_m));
-    let obstacles = scene.walls.iter().any(|w| w.kind == WallKind::Obstacle);
-    (filled && !obstacles).then(|| block.surface_m.unwrap_or(block.max_m[d - 1]))
-}
-
 /// Figures accumulated over a run (collective: sums over ranks).
 struct Meter {
     settle: f64,
@@ -974,7 +997,7 @@ impl Meter {
             mass,
             scale: (fluid as f64 * mass * g * h).max(f64::MIN_POSITIVE),
             dx: scene.simulation.dx_m,
-            surface: still_surface(scene),
+            surface: crate::preflight::still_surface(scene),
             settled_energy: None,
             passed: Progress { dt_min: f64::INFINITY, ..Progress::default() },
             current: Progress::default(),
@@ -1241,6 +1264,27 @@ mod tests {
     }
 
     #[test]
+    fn bisection_stops_when_the_bracket_no_longer_shrinks() {
+        let scene = case("dam_break_2d.toml");
+        let limit = 1.234e-3;
+        let mut tried = Vec::new();
+        let search = bisect(&scene, Variant::of(&scene), (1e-4, 1e-2), MAX_BISECTIONS, |dt| {
+            tried.push(dt);
+            let failure = (dt > limit).then(|| diagnosis(Check::Speed));
+            Ok(RunReport { variant: Variant::of(&scene), figures: Figures::default(), courant: 0.0, failure })
+        })
+        .unwrap();
+        let (stable, (unstable, _)) = (search.largest_stable.unwrap(), search.smallest_unstable.unwrap());
+        assert!(unstable / stable - 1.0 < 1e-11, "{stable} … {unstable}");
+        // ln(100)/ln(1 + 1e-12) halvings in log: 45, not the 60 allowed
+        assert!(tried.len() < 2 + MAX_BISECTIONS, "{} trials", tried.len());
+        let mut distinct = tried.clone();
+        distinct.sort_by(f64::total_cmp);
+        distinct.dedup();
+        assert_eq!(distinct.len(), tried.len(), "no Δt is run twice");
+    }
+
+    #[test]
     fn bisection_reports_a_bracket_that_holds_no_limit() {
         let scene = case("dam_break_2d.toml");
         let all = |stable: bool| {
@@ -1254,12 +1298,6 @@ mod tests {
         assert_eq!((s.largest_stable, s.smallest_unstable.is_none()), (Some(1e-2), true));
         let u = all(false);
         assert_eq!((u.largest_stable, u.smallest_unstable.map(|u| u.0)), (None, Some(1e-4)));
-    }
-
-    #[test]
-    fn still_water_is_one_block_filling_a_tank() {
-        assert_eq!(still_surface(&case("hydrostatic_2d.toml")), Some(0.9));
-        assert_eq!(still_surface(&case("dam_break_2d.toml")), None);
     }
 
     #[test]

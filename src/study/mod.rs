@@ -82,6 +82,23 @@ pub enum StudyError {
     Metric(String),
     #[error(transparent)]
     Run(#[from] RunError),
+    #[error(transparent)]
+    Refused(#[from] crate::preflight::Refusal),
+}
+
+impl StudyError {
+    /// Whether the user's input (scene, variants or options) was at fault.
+    pub fn bad_input(&self) -> bool {
+        matches!(
+            self,
+            StudyError::Vary(_)
+                | StudyError::Input { .. }
+                | StudyError::Scene(_)
+                | StudyError::Setup(_)
+                | StudyError::Refused(_)
+                | StudyError::Run(RunError::Setup(_) | RunError::Options(_) | RunError::Decomposition(_))
+        )
+    }
 }
 
 impl KnockOn for StudyError {
@@ -312,12 +329,24 @@ pub fn study(
     let combos = product(&axes);
     // every variant is checked before any runs
     let scenes: Vec<Scene> = combos.iter().map(|o| variant(&text, path, o)).collect::<Result<_, _>>()?;
+    for s in &scenes {
+        crate::preflight::scene(s, &cfg.limits, None)?;
+    }
     if window.is_some() && !matches!(metric, Metric::Pressure(_)) {
         return Err(StudyError::Input { option: "--window", message: "applies to --error pressure only".into() });
     }
     let measure = match metric {
         Metric::Auto if front_gauge(&scenes[0]).is_some() => Measure::Front,
-        Metric::Auto | Metric::Hydrostatic => Measure::Hydrostatic,
+        Metric::Auto | Metric::Hydrostatic => {
+            crate::preflight::still_water(&scenes[0]).map_err(|m| StudyError::Input {
+                option: "--error",
+                message: format!(
+                    "hydrostatic: {}: {m}; measure it with --error front or --error pressure",
+                    path.display()
+                ),
+            })?;
+            Measure::Hydrostatic
+        }
         Metric::Front if front_gauge(&scenes[0]).is_some() => Measure::Front,
         Metric::Front => {
             return Err(StudyError::Input {
@@ -355,6 +384,8 @@ pub struct StudyConfig {
     /// Worker threads per rank.
     pub threads: Option<usize>,
     pub progress: bool,
+    /// What the machine allows each variant ([`crate::preflight`]).
+    pub limits: crate::preflight::Limits,
 }
 
 struct StudyJob<'a> {
