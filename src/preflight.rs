@@ -137,7 +137,8 @@ pub fn time_step(scene: &Scene, end_time: Option<f64>) -> Result<(), SceneError>
         }
     };
     let steps = end / dt;
-    if !(steps <= MAX_STEPS) {
+    // NaN too: end/dt of a dt that underflows
+    if steps.is_nan() || steps > MAX_STEPS {
         return Err(scene.error_at(
             key,
             format!(
@@ -165,8 +166,11 @@ pub fn time_step(scene: &Scene, end_time: Option<f64>) -> Result<(), SceneError>
     Ok(())
 }
 
+/// A box `[min, max]`, per axis.
+type Span = (Vec<f64>, Vec<f64>);
+
 /// The box `[min, max]` of a scene vector, on the first `n` axes.
-fn span(min: &[f64], max: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+fn span(min: &[f64], max: &[f64], n: usize) -> Span {
     (min[..n].to_vec(), max[..n].to_vec())
 }
 
@@ -175,24 +179,22 @@ fn span(min: &[f64], max: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
 pub fn fluid_blocks(scene: &Scene) -> Result<(), SceneError> {
     let d = scene.simulation.dimension;
     let tol = 0.5 * scene.simulation.dx_m;
-    let tanks: Vec<(usize, (Vec<f64>, Vec<f64>))> = scene
+    let tanks: Vec<(usize, Span)> = scene
         .walls
         .iter()
         .enumerate()
         .filter(|(_, w)| w.kind == WallKind::Tank)
         .map(|(i, w)| (i, span(&w.min_m, &w.max_m, d)))
         .collect();
-    let solids: Vec<(usize, (Vec<f64>, Vec<f64>))> = scene
+    let solids: Vec<(usize, Span)> = scene
         .walls
         .iter()
         .enumerate()
         .filter(|(_, w)| matches!(w.kind, WallKind::Obstacle | WallKind::Piston))
         .map(|(i, w)| (i, span(&w.min_m, &w.max_m, d)))
         .collect();
-    let inside = |b: &(Vec<f64>, Vec<f64>), o: &(Vec<f64>, Vec<f64>), axes: usize| {
-        (0..axes).all(|a| b.0[a] >= o.0[a] - tol && b.1[a] <= o.1[a] + tol)
-    };
-    let blocks: Vec<(Vec<f64>, Vec<f64>)> = scene.fluid_blocks.iter().map(|b| span(&b.min_m, &b.max_m, d)).collect();
+    let inside = |b: &Span, o: &Span, axes: usize| (0..axes).all(|a| b.0[a] >= o.0[a] - tol && b.1[a] <= o.1[a] + tol);
+    let blocks: Vec<Span> = scene.fluid_blocks.iter().map(|b| span(&b.min_m, &b.max_m, d)).collect();
     for (i, b) in blocks.iter().enumerate() {
         let key = format!("fluid_block[{i}]");
         let at = |m: String| scene.error_at(&key, format!("{key}: {m}"));
@@ -234,7 +236,7 @@ pub fn fluid_blocks(scene: &Scene) -> Result<(), SceneError> {
 
 /// The box the scene's water can be in: its tanks' inner faces, its site box, its fluid
 /// blocks, obstacles and polygons.
-fn domain_box(scene: &Scene) -> (Vec<f64>, Vec<f64>) {
+fn domain_box(scene: &Scene) -> Span {
     let d = scene.simulation.dimension;
     let mut lo = vec![f64::INFINITY; d];
     let mut hi = vec![f64::NEG_INFINITY; d];
@@ -369,7 +371,7 @@ pub fn threads(option: &str, n: Option<usize>) -> Result<(), CheckError> {
 /// [`THREADS_PER_CORE`] × the cores (16 on any machine) and [`MAX_THREADS`].
 pub fn ranks(n: Option<usize>) -> Result<(), CheckError> {
     let Some(n) = n else { return Ok(()) };
-    let bound = (THREADS_PER_CORE * cores()).max(MIN_RANK_BOUND).min(MAX_THREADS);
+    let bound = (THREADS_PER_CORE * cores()).clamp(MIN_RANK_BOUND, MAX_THREADS);
     if n == 0 {
         return Err(CheckError::new("--ranks", "must be at least 1"));
     }

@@ -428,38 +428,92 @@ fn key_lines(text: &str) -> Vec<usize> {
         .collect()
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 160, failure_persistence: None, ..ProptestConfig::default() })]
+/// The numbers of a value (a number or an array of them) scaled by `factor`; other values
+/// as they are.
+fn scaled(value: &str, factor: f64) -> String {
+    let mut out = String::new();
+    let mut token = String::new();
+    let flush = |token: &mut String, out: &mut String| {
+        match token.trim().parse::<f64>() {
+            Ok(x) if !token.trim().is_empty() => out.push_str(&format!("{:?}", x * factor).replace("NaN", "nan")),
+            _ => out.push_str(token),
+        }
+        token.clear();
+    };
+    for c in value.chars() {
+        if matches!(c, '[' | ']' | ',') {
+            flush(&mut token, &mut out);
+            out.push(c);
+        } else {
+            token.push(c);
+        }
+    }
+    flush(&mut token, &mut out);
+    out
+}
 
-    /// Parse, validate and check a mutated case: any error, no panic.
+/// Factors the fuzzer scales numbers by: kept in range, out of range, degenerate.
+fn factor() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        Just(0.0),
+        Just(-1.0),
+        Just(1e-300),
+        Just(1e-6),
+        Just(0.01),
+        Just(0.5),
+        Just(1.5),
+        Just(3.0),
+        Just(100.0),
+        Just(1e6),
+        Just(1e300),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        0.1f64..10.0,
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Parse, validate and check a mutated case (keys deleted, values swapped for other
+    /// types, extremes or text, numbers scaled): any error, no panic.
     #[test]
     fn mutated_cases_give_errors_not_panics(
         case in 0usize..64,
-        edits in proptest::collection::vec((any::<prop::sample::Index>(), 0u8..3, wild_value()), 1..4),
+        edits in proptest::collection::vec((any::<prop::sample::Index>(), 0u8..8, wild_value(), factor()), 1..4),
     ) {
         let cases = shipped();
         let (path, text) = &cases[case % cases.len()];
         let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
-        for (at, how, value) in &edits {
+        for (at, how, value, f) in &edits {
             let keyed = key_lines(&lines.join("\n"));
             if keyed.is_empty() {
                 break;
             }
             let i = keyed[at.index(keyed.len())];
-            let key = lines[i].split('=').next().unwrap_or("").trim().to_string();
+            let (key, old) = lines[i].split_once('=').map(|(k, v)| (k.trim().to_string(), v.trim().to_string())).unwrap_or_default();
             match how {
                 0 => { lines.remove(i); }
                 1 => lines[i] = format!("{key} = {value}"),
-                _ => lines.insert(i + 1, format!("{key}_x = {value}")),
+                2 => lines.insert(i + 1, format!("{key}_x = {value}")),
+                // most edits keep the types, so that validation and the checks see them
+                _ => lines[i] = format!("{key} = {}", scaled(&old, *f)),
             }
         }
         let mutated = lines.join("\n");
-        let scene = eisph::scene::Scene::parse(&mutated, path);
-        if let Ok(scene) = scene {
+        if let Ok(scene) = eisph::scene::Scene::parse(&mutated, path) {
             // the memory bound of a small machine: no mutation may build a large scene
             let limits = eisph::preflight::Limits { memory: Some((2.0e8, "test".into())) };
             let _ = eisph::preflight::scene(&scene, &limits, None);
             let _ = eisph::check::estimate(&scene);
         }
     }
+}
+
+#[test]
+fn the_fuzzer_scales_numbers_and_keeps_the_rest() {
+    assert_eq!(scaled("[0.5, 2.0]", 2.0), "[1.0,4.0]");
+    assert_eq!(scaled(" 3 # comment", 2.0), " 3 # comment");
+    assert_eq!(scaled("1e-3", f64::NAN), "nan");
+    assert_eq!(scaled("\"eisph\"", 2.0), "\"eisph\"");
 }
