@@ -238,7 +238,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
         } => {
             let scene = Scene::load(&scene)?;
             positive("--end-time", end_time)?;
-            at_least_one(&[("--ranks", ranks), ("--threads", threads)])?;
+            at_least_one(&[("--ranks", ranks), ("--threads", threads), ("--expect-ranks", expect_ranks)])?;
             preflight::threads("--threads", threads)?;
             preflight::ranks(ranks)?;
             preflight::steps("--steps", steps)?;
@@ -421,7 +421,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 let _ = std::io::stdout().write_all(check::estimate_report(&scene).as_bytes());
                 return Err(e.into());
             }
-            preflight::scene(&scene, &limits, None)?;
+            preflight::before_counting(&scene, &limits, None)?;
             let _ = std::io::stdout().write_all(check::report(&scene)?.as_bytes());
             Ok(())
         }

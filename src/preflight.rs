@@ -8,6 +8,7 @@
 //! - steps: at most [`MAX_STEPS`] steps to the end time; a fixed Δt at most
 //!   [`DT_FACTOR`] × the adaptive bound of [`eisph_physics::Params::dt_for`] at the
 //!   free-fall speed √(2 g H) and the acceleration g;
+//! - ranks: a `[parallel]` split run in-process at most as many ranks as `--ranks` may be;
 //! - geometry: every fluid block inside its tank (or the site box), in open space (not
 //!   inside an obstacle), overlapping no other block; every gauge inside the domain;
 //! - references: every gauge's reference series read and non-empty;
@@ -91,12 +92,20 @@ fn size(bytes: f64) -> String {
 
 /// Every refusal of a scene, `end_time` overriding its end (`--end-time`).
 pub fn scene(scene: &Scene, limits: &Limits, end_time: Option<f64>) -> Result<(), Refusal> {
+    before_counting(scene, limits, end_time)?;
+    check::report(scene)?;
+    Ok(())
+}
+
+/// The refusals of [`scene`] but the exact count of [`check::report`] (which `eisph check`
+/// makes anyway).
+pub fn before_counting(scene: &Scene, limits: &Limits, end_time: Option<f64>) -> Result<(), SceneError> {
     memory(scene, limits)?;
     time_step(scene, end_time)?;
+    split(scene)?;
     fluid_blocks(scene)?;
     gauges(scene)?;
     references(scene)?;
-    check::report(scene)?;
     Ok(())
 }
 
@@ -367,11 +376,46 @@ pub fn threads(option: &str, n: Option<usize>) -> Result<(), CheckError> {
     Ok(())
 }
 
+/// The ranks a scene's `[parallel]` split asks for, in-process (under MPI the processes
+/// are the ranks, and the run checks the split against their number).
+pub fn split(scene: &Scene) -> Result<(), SceneError> {
+    let Some(columns) = scene.parallel.and_then(|p| p.columns) else { return Ok(()) };
+    let pieces = scene.parallel.map_or(1, |p| p.pieces_per_column);
+    let n = columns.saturating_mul(pieces);
+    if under_mpi() || n <= rank_bound() {
+        return Ok(());
+    }
+    Err(scene.error_at(
+        "parallel.columns",
+        format!(
+            "{columns} × {pieces} = {n} in-process ranks is more than {} ({THREADS_PER_CORE} per core of {}, at \
+             least {MIN_RANK_BOUND}, at most {MAX_THREADS}); more ranks need more nodes (mpirun)",
+            rank_bound(),
+            cores()
+        ),
+    ))
+}
+
+fn under_mpi() -> bool {
+    #[cfg(feature = "mpi")]
+    {
+        eisph_runtime::mpi::launched_by_mpi()
+    }
+    #[cfg(not(feature = "mpi"))]
+    {
+        false
+    }
+}
+
+fn rank_bound() -> usize {
+    (THREADS_PER_CORE * cores()).clamp(MIN_RANK_BOUND, MAX_THREADS)
+}
+
 /// In-process ranks (each at least one thread): at least 1, at most
 /// [`THREADS_PER_CORE`] × the cores (16 on any machine) and [`MAX_THREADS`].
 pub fn ranks(n: Option<usize>) -> Result<(), CheckError> {
     let Some(n) = n else { return Ok(()) };
-    let bound = (THREADS_PER_CORE * cores()).clamp(MIN_RANK_BOUND, MAX_THREADS);
+    let bound = rank_bound();
     if n == 0 {
         return Err(CheckError::new("--ranks", "must be at least 1"));
     }
