@@ -1314,6 +1314,10 @@ mod tests {
         assert_eq!(with(&|o| o.sweeps = vec![0]), Err("--sweeps".into()));
         assert_eq!(with(&|o| o.length = Length::Steps(0)), Err("--steps".into()));
         assert_eq!(with(&|o| o.max_ke = Some(0.0)), Err("--max-ke".into()));
+        assert_eq!(with(&|o| o.alphas = vec![1.5]), Err("--alpha".into()), "pressure.alpha's range");
+        assert_eq!(with(&|o| o.bisections = MAX_BISECTIONS + 1), Err("--bisections".into()));
+        assert_eq!(with(&|o| o.dump_steps = Some(0)), Err("--dump-failure".into()));
+        assert_eq!(with(&|o| o.dt_search = Some((1e-300, 1e-3))), Err("--dt-search".into()), "10⁹ steps at most");
         assert!(bracket(&[1e-4]).is_err() && bracket(&[1e-4, 1e-3]).ok() == Some((1e-4, 1e-3)));
     }
 }
