@@ -360,7 +360,7 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
     let f = scene(
         "dam_break_2d",
         "faults",
-        &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 3"), ("sweeps", "1")],
+        &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 10"), ("sweeps", "1")],
     );
     let dir = scratch("faults");
     let out = dir.join("run");
@@ -372,7 +372,7 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
     assert_eq!(o.status.code(), Some(1), "{err}");
     let warnings = err.lines().filter(|l| l.starts_with("warning:") && l.contains("ISPH solve stopped")).count();
     assert_eq!(warnings, 3, "the first unconverged steps are each warned about: {err}");
-    assert!(err.contains("step 50 ") && err.contains("max_iterations = 3"), "what and where: {err}");
+    assert!(err.contains("step 50 ") && err.contains("max_iterations = 10"), "what and where: {err}");
     assert!(err.contains("checkpoint is kept") && err.contains("--restart"), "{err}");
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("checkpoints/manifest.json")).unwrap()).unwrap();
