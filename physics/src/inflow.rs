@@ -126,6 +126,17 @@ pub struct Inlet<const D: usize> {
     pub expected_volume: f64,
 }
 
+/// An inlet's progress: how far the record has pushed the water, the particles let in
+/// and made, the level at the last update and the volume the record let in so far.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InletState {
+    pub travelled: f64,
+    pub entered: u64,
+    pub made: u64,
+    pub level: f64,
+    pub expected_volume: f64,
+}
+
 /// What an update did on one subdomain.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InflowTally {
@@ -362,8 +373,8 @@ impl<const D: usize> Inlet<D> {
     }
 
     /// What the inlet has done so far, for a checkpoint.
-    pub fn progress(&self) -> crate::resume::InletState {
-        crate::resume::InletState {
+    pub fn progress(&self) -> InletState {
+        InletState {
             travelled: self.travelled,
             entered: self.entered,
             made: self.made,
@@ -373,7 +384,7 @@ impl<const D: usize> Inlet<D> {
     }
 
     /// Continues from a checkpoint's [`Self::progress`].
-    pub fn resume(&mut self, p: &crate::resume::InletState) {
+    pub fn resume(&mut self, p: &InletState) {
         (self.travelled, self.entered, self.made, self.level) = (p.travelled, p.entered, p.made, p.level);
         self.expected_volume = p.expected_volume;
     }

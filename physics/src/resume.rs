@@ -5,7 +5,7 @@
 //! velocities, ⟨ρ⟩ and the pressure the first sweep of the next step starts from. Lists,
 //! halos and every scratch array are rebuilt from them ([`Solver::prepare`]).
 
-use crate::inflow::Inlet;
+use crate::inflow::{Inlet, InletState};
 use crate::isph::SolveReport;
 use crate::solver::{Solver, StepStats};
 use crate::sweeps::SweepCount;
@@ -39,17 +39,6 @@ pub struct SweepTotals {
     pub fewest: usize,
     pub most: usize,
     pub steps: u64,
-}
-
-/// An inlet's progress: how far the record has pushed the water, the particles let in
-/// and made, the level at the last update and the volume the record let in so far.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct InletState {
-    pub travelled: f64,
-    pub entered: u64,
-    pub made: u64,
-    pub level: f64,
-    pub expected_volume: f64,
 }
 
 /// Why a stored state does not fit the solver it is given to.
