@@ -385,3 +385,41 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
     assert!(!out.join("summary.json").exists(), "a failed run writes no summary of a finished one");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_unstable_scene_stops_with_its_diagnosis_and_no_nan_in_any_file() {
+    // WCSPH at four times its acoustic Courant limit: the state blows up within 200 steps
+    let f = scene(
+        "dam_break_2d",
+        "unstable",
+        &[("solver", "\"wcsph\"\nacoustic_cfl = 4.0"), ("sweeps", "1"), ("cfl", "1.0"), ("max_s", "1.0e-2")],
+    );
+    let text = std::fs::read_to_string(&f.0).unwrap();
+    std::fs::write(&f.0, text.replace("sweeps = 1", "").replace("alpha = 2.0e-5", "").replace("beta = 0.95", ""))
+        .unwrap();
+    let dir = scratch("unstable");
+    let out = dir.join("run");
+    let o =
+        eisph(&["run", f.0.to_str().unwrap(), "--out", out.to_str().unwrap(), "--checkpoint-every", "20", "--quiet"])
+            .output()
+            .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let line = err.lines().find(|l| l.starts_with("error:")).unwrap_or_else(|| panic!("no error line: {err}"));
+    assert!(
+        (line.contains("time step collapsed") && line.contains("fastest particle")) || line.contains("non-finite"),
+        "what went wrong and where: {line}"
+    );
+    assert!(err.contains("checkpoint is kept"), "{err}");
+    for s in common::snapshots(&out) {
+        assert!(common::read_fluid(&s).finite, "{}: nothing non-finite", s.display());
+    }
+    let gauges = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
+    assert!(!gauges.to_lowercase().contains("nan") && !gauges.contains("inf"), "no non-finite gauge value");
+    let kept = eisph::checkpoint::load::<2>(&out).expect("the newest checkpoint reads back");
+    assert!(kept.entry.step >= 20, "a checkpoint before the failure");
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let ps = &kept.particles;
+    assert!(ps.pos.iter().chain(&ps.vel).all(|x| finite(&x.0)) && finite(&ps.p) && finite(&ps.rho));
+    std::fs::remove_dir_all(&dir).ok();
+}
