@@ -371,9 +371,20 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
     Ok(r)
 }
 
-/// Lattice neighbours within the support (excluding the particle itself).
+/// Lattice neighbours within the support (excluding the particle itself); past 32 dx of
+/// support (no validated scene has one) the ball's volume over dx^dim, so that a fuzzed or
+/// absurd scene gets an answer, not a loop of (2n + 1)^dim.
 fn lattice_neighbours(support: f64, dx: f64, dim: usize) -> usize {
-    let n = (support / dx).ceil() as i64;
+    let reach = support / dx;
+    if !(reach.is_finite() && reach <= 32.0) {
+        let ball = if dim == 3 {
+            4.0 / 3.0 * std::f64::consts::PI * reach.powi(3)
+        } else {
+            std::f64::consts::PI * reach * reach
+        };
+        return if ball.is_finite() { ball as usize } else { usize::MAX / 8 };
+    }
+    let n = reach.ceil() as i64;
     let zr = if dim == 3 { -n..=n } else { 0..=0 };
     let mut count = 0;
     for a in -n..=n {

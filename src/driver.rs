@@ -284,7 +284,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             )));
         }
         let mut built = setup::build::<D>(scene)?;
-        let loaded = match &cfg.restart {
+        let mut loaded = match &cfg.restart {
             Some(out) => {
                 let l = checkpoint::load::<D>(out)?;
                 let want = checkpoint::scene_key(scene);
@@ -301,9 +301,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             }
             None => None,
         };
-        if let Some(l) = &loaded {
+        if let Some(l) = loaded.as_mut() {
             // the checkpoint's particles replace the initial ones
-            built.particles = l.particles.clone();
+            built.particles = std::mem::take(&mut l.particles);
         }
         let counts = match &loaded {
             Some(l) => Counts::of(l.state.counts),

@@ -222,7 +222,7 @@ pub fn run(scene: &Scene, opts: &RunOptions) -> Result<Option<Summary>, RunError
 
 /// Whether `name`, in an output folder, is something `eisph run` writes there.
 fn written_by_eisph(name: &str) -> bool {
-    const NAMES: [&str; 9] = [
+    const NAMES: [&str; 8] = [
         "snapshots",
         crate::checkpoint::FOLDER,
         "plots",
@@ -231,7 +231,6 @@ fn written_by_eisph(name: &str) -> bool {
         "summary.json",
         "balance.csv",
         "walls.csv",
-        "eisph.xdmf.tmp",
     ];
     NAMES.contains(&name)
         || name.ends_with(".tmp")

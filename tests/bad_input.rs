@@ -320,7 +320,9 @@ fn mutated(case: &str, edits: &[(&str, &str)], fixture: &Path) -> String {
 fn every_bad_input_is_refused_up_front_with_its_key_and_nothing_written() {
     let base = std::env::temp_dir().join(format!("eisph-bad-input-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&base);
-    let rows = table();
+    // a build with hwloc (scripts/test's) pins: --pin is no mistake there
+    let rows: Vec<Row> =
+        table().into_iter().filter(|r| cfg!(not(feature = "hwloc")) || !r.args.contains(&"--pin")).collect();
     assert!(rows.len() >= 40, "{} rows", rows.len());
     let started = std::time::Instant::now();
     let mut wrong = Vec::new();
@@ -481,7 +483,14 @@ fn factor() -> impl Strategy<Value = f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
+    // a fixed seed: the suite gives the same verdict on every run (more cases, and other
+    // mutations, with PROPTEST_CASES and a change of the seed here)
+    #![proptest_config(ProptestConfig {
+        cases: 400,
+        failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20261220),
+        ..ProptestConfig::default()
+    })]
 
     /// Parse, validate and check a mutated case (keys deleted, values swapped for other
     /// types, extremes or text, numbers scaled): any error, no panic.
