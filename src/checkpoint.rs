@@ -20,13 +20,14 @@
 //! (a checkpoint killed half-way) are removed by the next checkpoint and at a restart.
 
 use crate::balance::BalancerState;
-use crate::output::{OutputError, write_atomic};
+use crate::output::{OutputError, write_atomic, write_atomic_with};
 use eisph_physics::Particles;
 use eisph_physics::inflow::InflowTally;
 use eisph_physics::resume::SolverState;
 use eisph_runtime::CommStats;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -190,12 +191,70 @@ pub fn rank_file(rank: usize) -> String {
 /// The particle file of a rank: header, then its `n` owned particles packed.
 pub fn encode_particles<const D: usize>(ps: &Particles<D>, n: usize, rank: usize) -> Vec<u8> {
     let mut bytes = Vec::with_capacity(32 + n * Particles::<D>::PACKED_SIZE);
-    bytes.extend_from_slice(MAGIC);
-    bytes.extend_from_slice(&(D as u64).to_le_bytes());
-    bytes.extend_from_slice(&(rank as u64).to_le_bytes());
-    bytes.extend_from_slice(&(n as u64).to_le_bytes());
-    ps.pack(&(0..n as u32).collect::<Vec<_>>(), &mut bytes);
+    stream_particles(ps, n, rank, &mut bytes).expect("writing to a Vec does not fail");
     bytes
+}
+
+/// Writes [`encode_particles`]'s bytes to `w` a block of particles at a time, so that a
+/// rank's checkpoint costs no copy of its particles in memory.
+fn stream_particles<const D: usize>(
+    ps: &Particles<D>,
+    n: usize,
+    rank: usize,
+    w: &mut dyn Write,
+) -> std::io::Result<()> {
+    w.write_all(MAGIC)?;
+    for word in [D as u64, rank as u64, n as u64] {
+        w.write_all(&word.to_le_bytes())?;
+    }
+    const BLOCK: u32 = 1 << 14;
+    let mut buffer = Vec::with_capacity(BLOCK as usize * Particles::<D>::PACKED_SIZE);
+    let mut indices = Vec::with_capacity(BLOCK as usize);
+    for start in (0..n as u32).step_by(BLOCK as usize) {
+        indices.clear();
+        indices.extend(start..(start + BLOCK).min(n as u32));
+        buffer.clear();
+        ps.pack(&indices, &mut buffer);
+        w.write_all(&buffer)?;
+    }
+    Ok(())
+}
+
+/// Writes rank `rank`'s particle file (its `n` owned particles) into `folder`, streamed,
+/// atomically and synced; returns its manifest entry.
+pub fn write_particles<const D: usize>(
+    folder: &Path,
+    ps: &Particles<D>,
+    n: usize,
+    rank: usize,
+) -> Result<FileEntry, CheckpointError> {
+    std::fs::create_dir_all(folder).map_err(|source| OutputError::Io { path: folder.to_path_buf(), source })?;
+    let name = rank_file(rank);
+    let (mut crc, mut bytes) = (crc32fast::Hasher::new(), 0u64);
+    write_atomic_with(&folder.join(&name), |w| {
+        stream_particles(ps, n, rank, &mut Tee { inner: w, crc: &mut crc, bytes: &mut bytes })
+    })?;
+    Ok(FileEntry { name, bytes, crc32: crc.finalize() })
+}
+
+/// A writer that passes bytes on and keeps their count and CRC-32.
+struct Tee<'a> {
+    inner: &'a mut dyn Write,
+    crc: &'a mut crc32fast::Hasher,
+    bytes: &'a mut u64,
+}
+
+impl Write for Tee<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let k = self.inner.write(buf)?;
+        self.crc.update(&buf[..k]);
+        *self.bytes += k as u64;
+        Ok(k)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
 }
 
 fn decode_particles<const D: usize>(bytes: &[u8], into: &mut Particles<D>, path: &Path) -> Result<(), CheckpointError> {
@@ -473,6 +532,21 @@ mod tests {
             .collect();
         folders.sort();
         assert_eq!(folders, ["manifest.json", "step-0000000020", "step-0000000030"]);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn the_streamed_particle_file_is_the_encoded_one() {
+        let out = scratch("streamed");
+        let ps = particles(40_000); // more than one block
+        let folder = folder_of(&out, 1);
+        let streamed = write_particles(&folder, &ps, 39_999, 3).unwrap();
+        let bytes = encode_particles(&ps, 39_999, 3);
+        assert_eq!(std::fs::read(folder.join(rank_file(3))).unwrap(), bytes);
+        assert_eq!(
+            streamed,
+            FileEntry { name: rank_file(3), bytes: bytes.len() as u64, crc32: crc32fast::hash(&bytes) }
+        );
         std::fs::remove_dir_all(&out).unwrap();
     }
 

@@ -237,6 +237,10 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     pub interrupted: Option<i32>,
     /// The newest checkpoint this run wrote (rank 0).
     pub last_checkpoint: Option<PathBuf>,
+    /// Checkpoints this process wrote, and the wall time they took (observers' saves
+    /// included) [s].
+    pub checkpoints_written: u64,
+    pub checkpoint_seconds: f64,
     /// The step the run continued from, if it was restarted.
     pub restarted_at: Option<u64>,
     /// The step of the newest checkpoint, written or continued from.
@@ -407,6 +411,8 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             wall_before: 0.0,
             interrupted: None,
             last_checkpoint: None,
+            checkpoints_written: 0,
+            checkpoint_seconds: 0.0,
             restarted_at: None,
             checkpointed_at: None,
             checkpoints,
@@ -585,6 +591,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
     /// observer's, then the manifest that makes it the newest.
     pub fn checkpoint(&mut self, observers: &mut [&mut dyn Observer<C, D>]) -> Result<(), RunError> {
         let Some(c) = &self.checkpoints else { return Ok(()) };
+        let started = Instant::now();
         let (out, scene) = (c.out.clone(), c.scene.clone());
         let mut states = BTreeMap::new();
         for o in observers.iter_mut() {
@@ -597,9 +604,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let (rank, size) = (self.rank(), self.ranks());
         let folder = checkpoint::folder_of(&out, step);
         let n = self.solver.sub.n_owned();
-        let bytes = checkpoint::encode_particles(self.solver.particles(), n, rank);
-        let mine = checkpoint::write_file(&folder, &checkpoint::rank_file(rank), &bytes)?;
-        drop(bytes);
+        let mine = checkpoint::write_particles(&folder, self.solver.particles(), n, rank)?;
         let encoded = serde_json::to_vec(&mine).map_err(|e| RunError::Invariant(format!("checkpoint: {e}")))?;
         if let Some(parts) = self.ex.comm().gather(encoded)? {
             let mut files = Vec::with_capacity(size + 1);
@@ -635,6 +640,8 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             c.last = Instant::now();
         }
         self.checkpointed_at = Some(step);
+        self.checkpoints_written += 1;
+        self.checkpoint_seconds += started.elapsed().as_secs_f64();
         Ok(())
     }
 

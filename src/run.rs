@@ -134,6 +134,10 @@ pub struct Summary {
     /// The step the run was continued from (`--restart`), and the newest checkpoint.
     pub restarted_from_step: Option<u64>,
     pub last_checkpoint: Option<PathBuf>,
+    /// Checkpoints written by this process (the end state's included) and the wall time
+    /// they took on rank 0 [s].
+    pub checkpoints_written: u64,
+    pub checkpoint_seconds: f64,
     pub last_dt_s: f64,
     /// ISPH: mean Krylov iterations per step and the last solve's relative residual.
     pub isph_iterations_per_step: Option<f64>,
@@ -792,6 +796,8 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         interrupted: run.interrupted.map(crate::signals::name),
         restarted_from_step: run.restarted_at,
         last_checkpoint: run.last_checkpoint.clone(),
+        checkpoints_written: run.checkpoints_written,
+        checkpoint_seconds: run.checkpoint_seconds,
         last_dt_s: solver.last_stats().dt,
         isph_iterations_per_step: isph.then(|| solver.solve_iterations() as f64 / steps),
         isph_last_residual: isph.then(|| solver.last_solve().residual),
