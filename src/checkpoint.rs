@@ -380,11 +380,10 @@ pub fn load<const D: usize>(out: &Path) -> Result<Loaded<D>, CheckpointError> {
             }
         }
     }
-    Err(match first_error {
-        Some(e @ CheckpointError::Damaged { .. }) => e,
-        Some(e) => e,
-        None => CheckpointError::None { dir: out.to_path_buf(), why: "the manifest names no checkpoint".into() },
-    })
+    Err(first_error.unwrap_or_else(|| CheckpointError::None {
+        dir: out.to_path_buf(),
+        why: "the manifest names no checkpoint".into(),
+    }))
 }
 
 fn load_entry<const D: usize>(dir: &Path, entry: &Entry) -> Result<Loaded<D>, CheckpointError> {

@@ -382,6 +382,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         } else {
             4.0 / 3.0 * std::f64::consts::PI * reach.powi(3)
         };
+        if let Some(l) = loaded.as_mut() {
+            balancer.resume(std::mem::take(&mut l.state.balancer), same_grid);
+        }
         let mut ex = Decomposed::new(comm, slices, global);
         solver.prepare(&mut ex)?;
         ex.comm().take_stats();
@@ -402,7 +405,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             trace,
             traffic: CommStats::default(),
             step_seconds: 0.0,
-            balancer: Balancer::new(Balance::None, 1, 1, false, 1.0, false),
+            balancer,
             full_neighbourhood,
             wall_set,
             growth,
@@ -421,13 +424,11 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         };
         if let Some(l) = loaded {
             let s = l.state;
-            balancer.resume(s.balancer, same_grid);
             (run.inflow, run.traffic, run.step_seconds, run.wall_before) =
                 (s.inflow, s.traffic, s.step_seconds, s.wall_seconds);
             (run.restarted_at, run.checkpointed_at) = (Some(l.entry.step), Some(l.entry.step));
             run.resumed = Some(s.observers);
         }
-        run.balancer = balancer;
         Ok(run)
     }
 
