@@ -370,3 +370,53 @@ fn a_restart_under_mpirun_writes_the_bits_of_the_uninterrupted_run() {
     }
     std::fs::remove_dir_all(&base).ok();
 }
+
+#[test]
+fn sigterm_to_mpirun_checkpoints_every_rank_and_the_restart_goes_on_with_the_same_bits() {
+    let base = scratch("sigterm");
+    let file = scene_file("dam_break_2d", &[]);
+    let scene = eisph::scene::Scene::load(&file.0).unwrap();
+    let straight = base.join("straight");
+    let opts =
+        eisph::run::RunOptions { out: straight.clone(), max_steps: Some(1500), threads: Some(1), ..Default::default() };
+    eisph::run::run(&scene, &opts).unwrap();
+    let out = base.join("mpi");
+    let (f, o) = (file.0.to_str().unwrap(), out.to_str().unwrap());
+    let args = ["run", f, "--out", o, "--steps", "1500", "--threads", "1", "--quiet", "--expect-ranks", "2"];
+    let mut child = Command::new("mpirun")
+        .args(["--allow-run-as-root", "--oversubscribe", "--bind-to", "none", "-np", "2"])
+        .arg(env!("CARGO_BIN_EXE_eisph"))
+        .args(args)
+        .current_dir(common::root())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mpirun (scripts/test installs openmpi-bin)");
+    let started = std::time::Instant::now();
+    let written = || std::fs::read_dir(out.join("snapshots")).map_or(0, |d| d.count());
+    while written() < 3 {
+        assert!(started.elapsed() < std::time::Duration::from_secs(120), "no snapshots after 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) on a child we own
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let sent = std::time::Instant::now();
+    child.wait().unwrap();
+    assert!(sent.elapsed() < std::time::Duration::from_secs(10), "mpirun ended {:?} after SIGTERM", sent.elapsed());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["interrupted"], "SIGTERM");
+    assert_eq!(summary["parallel"]["ranks"], 2);
+    let step = summary["steps"].as_u64().unwrap();
+    assert!(step > 0 && step < 1500, "stopped early, at step {step}");
+    let folder = out.join("checkpoints").join(format!("step-{step:010}"));
+    assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 3, "both ranks' particles and rank 0's state");
+    let again = ["run", f, "--restart", o, "--steps", "1500", "--threads", "1", "--quiet", "--expect-ranks", "2"];
+    mpirun_eisph(2, &again);
+    let (a, b) = (outputs(&straight), outputs(&out));
+    assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name}: stopped by SIGTERM under mpirun and continued, differs from one rank straight");
+    }
+    std::fs::remove_dir_all(&base).ok();
+}
