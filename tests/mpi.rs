@@ -12,35 +12,12 @@ mod common;
 use std::path::Path;
 use std::process::Command;
 
-/// A scene written beside the shipped cases, removed when dropped (also when a test fails).
-struct TempScene(std::path::PathBuf);
+use common::TempScene;
 
-impl Drop for TempScene {
-    fn drop(&mut self) {
-        std::fs::remove_file(&self.0).ok();
-    }
-}
-
-/// Writes `case` with `key=value` overrides beside the shipped cases (references resolve
-/// against the scene's folder) and returns its path. An override replaces the first line
-/// setting `key`; a key the case does not set goes into its `[simulation]` table.
+/// [`common::scene_file`] with `key=value` overrides.
 fn scene_file(case: &str, overrides: &[&str]) -> TempScene {
-    let mut text = std::fs::read_to_string(common::root().join("cases").join(format!("{case}.toml"))).unwrap();
-    for o in overrides {
-        let (key, value) = o.split_once('=').unwrap();
-        match text.lines().find(|l| l.starts_with(&format!("{key} ="))).map(str::to_string) {
-            Some(line) => text = text.replacen(&line, &format!("{key} = {value}"), 1),
-            // a key the case leaves at its default: a [simulation] key
-            None => text = text.replacen("[simulation]\n", &format!("[simulation]\n{key} = {value}\n"), 1),
-        }
-    }
-    // one file per call: tests run concurrently, and a scene rewritten while another
-    // test's MPI processes read it gives those processes different particles
-    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let path = common::root().join("cases").join(format!(".mpi-test-{}-{n}-{case}.toml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    TempScene(path)
+    let pairs: Vec<(&str, &str)> = overrides.iter().map(|o| o.split_once('=').unwrap()).collect();
+    common::scene_file(case, &pairs)
 }
 
 /// `mpirun -np N eisph ARGS…` from the repository root; its standard output.
@@ -327,18 +304,6 @@ fn lazy_walls_under_mpi_give_the_eager_fluid() {
     }
 }
 
-/// The bytes of every snapshot, the gauge series and the XDMF index of a run.
-fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<(String, Vec<u8>)> = common::snapshots(out)
-        .into_iter()
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
-        .collect();
-    for name in ["gauges.csv", "eisph.xdmf"] {
-        files.push((name.into(), std::fs::read(out.join(name)).unwrap()));
-    }
-    files
-}
-
 #[test]
 fn a_restart_under_mpirun_writes_the_bits_of_the_uninterrupted_run() {
     let base = scratch("restart");
@@ -363,11 +328,7 @@ fn a_restart_under_mpirun_writes_the_bits_of_the_uninterrupted_run() {
     assert_eq!(summary["parallel"]["backend"], "mpi");
     assert_eq!(summary["restarted_from_step"], 200);
     assert_eq!(summary["steps"], 400);
-    let (a, b) = (outputs(&straight), outputs(&split));
-    assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{name}: mpirun -np 2, stopped at 200 and continued, differs from one rank straight");
-    }
+    common::assert_same_outputs(&straight, &split, "mpirun -np 2, stopped at 200 and continued");
     std::fs::remove_dir_all(&base).ok();
 }
 
@@ -413,10 +374,6 @@ fn sigterm_to_mpirun_checkpoints_every_rank_and_the_restart_goes_on_with_the_sam
     assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 3, "both ranks' particles and rank 0's state");
     let again = ["run", f, "--restart", o, "--steps", "1500", "--threads", "1", "--quiet", "--expect-ranks", "2"];
     mpirun_eisph(2, &again);
-    let (a, b) = (outputs(&straight), outputs(&out));
-    assert_eq!(a.iter().map(|f| &f.0).collect::<Vec<_>>(), b.iter().map(|f| &f.0).collect::<Vec<_>>());
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{name}: stopped by SIGTERM under mpirun and continued, differs from one rank straight");
-    }
+    common::assert_same_outputs(&straight, &out, "stopped by SIGTERM under mpirun and continued");
     std::fs::remove_dir_all(&base).ok();
 }

@@ -35,54 +35,19 @@ fn ok(args: &[&str]) -> Output {
     o
 }
 
-/// A shipped case with `key = value` lines replaced (or added to `[simulation]`), written
-/// beside the cases (references resolve against the scene's folder); removed when dropped.
-struct TempScene(PathBuf);
-
-impl Drop for TempScene {
-    fn drop(&mut self) {
-        std::fs::remove_file(&self.0).ok();
-    }
-}
-
-fn scene(case: &str, tag: &str, overrides: &[(&str, &str)]) -> TempScene {
-    let mut text = std::fs::read_to_string(common::root().join("cases").join(format!("{case}.toml"))).unwrap();
-    for (key, value) in overrides {
-        match text.lines().find(|l| l.starts_with(&format!("{key} ="))).map(str::to_string) {
-            Some(line) => text = text.replacen(&line, &format!("{key} = {value}"), 1),
-            None => text = text.replacen("[simulation]\n", &format!("[simulation]\n{key} = {value}\n"), 1),
-        }
-    }
-    let path = common::root().join("cases").join(format!(".restart-test-{}-{tag}.toml", std::process::id()));
-    std::fs::write(&path, text).unwrap();
-    TempScene(path)
-}
-
-/// Every file a run writes that a continued run must write the same: the snapshots, the
-/// gauge series, the XDMF index, by name.
-fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<(String, Vec<u8>)> = common::snapshots(out)
-        .into_iter()
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
-        .collect();
-    for name in ["gauges.csv", "eisph.xdmf", "walls.csv"] {
-        if let Ok(bytes) = std::fs::read(out.join(name)) {
-            files.push((name.into(), bytes));
-        }
-    }
-    files
-}
-
 fn assert_same_outputs(reference: &Path, continued: &Path, what: &str) {
-    let (a, b) = (outputs(reference), outputs(continued));
-    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&a), names(&b), "{what}: the same files");
-    assert!(a.len() > 3, "{what}: snapshots and gauges were written");
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{what}: {name} differs from the uninterrupted run's");
-    }
+    common::assert_same_outputs(reference, continued, what);
     let leftovers: Vec<String> = walk(continued).into_iter().filter(|p| p.ends_with(".tmp")).collect();
     assert!(leftovers.is_empty(), "{what}: leftovers {leftovers:?}");
+}
+
+/// Every snapshot's fluid and every gauge value of a run's output are finite.
+fn assert_nothing_non_finite(out: &Path) {
+    for s in common::snapshots(out) {
+        assert!(common::read_fluid(&s).finite, "{}: nothing non-finite", s.display());
+    }
+    let gauges = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
+    assert!(!gauges.to_lowercase().contains("nan") && !gauges.contains("inf"), "no non-finite gauge value");
 }
 
 fn walk(dir: &Path) -> Vec<String> {
@@ -144,20 +109,20 @@ fn stopped_and_continued(
 
 #[test]
 fn a_restart_on_one_rank_writes_the_bits_of_the_uninterrupted_run() {
-    let f = scene("dam_break_2d", "one", &[]);
+    let f = common::scene_file("dam_break_2d", &[]);
     stopped_and_continued(&f.0, "one", 400, 200, 100, (1, 1));
 }
 
 #[test]
 fn a_restart_on_three_ranks_and_from_two_ranks_to_three_writes_the_same_bits() {
-    let f = scene("dam_break_2d", "three", &[]);
+    let f = common::scene_file("dam_break_2d", &[]);
     stopped_and_continued(&f.0, "three", 400, 200, 200, (3, 3));
     stopped_and_continued(&f.0, "two-to-three", 400, 200, 70, (2, 3));
 }
 
 #[test]
 fn a_finished_run_is_taken_further_with_the_bits_of_a_longer_one() {
-    let f = scene("dam_break_2d", "further", &[]);
+    let f = common::scene_file("dam_break_2d", &[]);
     let s = f.0.to_str().unwrap();
     let dir = scratch("further");
     let (long, short) = (dir.join("long"), dir.join("short"));
@@ -173,11 +138,11 @@ fn a_finished_run_is_taken_further_with_the_bits_of_a_longer_one() {
 
 #[test]
 fn a_restart_keeps_the_inlets_and_the_lazy_walls_where_they_were() {
-    let inflow = scene("bore_channel_2d", "inflow", &[("output_interval_s", "0.05")]);
+    let inflow = common::scene_file("bore_channel_2d", &[("output_interval_s", "0.05")]);
     let s = stopped_and_continued(&inflow.0, "inflow", 400, 250, 250, (1, 2));
     let entered = s["inflow"]["particles"]["entered"].as_u64().unwrap();
     assert!(entered > 20, "water came in through the inlet ({entered} particles)");
-    let lazy = scene("dam_break_2d", "lazy", &[("walls", "\"lazy\"")]);
+    let lazy = common::scene_file("dam_break_2d", &[("walls", "\"lazy\"")]);
     let s = stopped_and_continued(&lazy.0, "lazy", 600, 300, 300, (2, 1));
     assert_eq!(s["walls"]["mode"], "lazy");
     let (start, peak) = (s["walls"]["at_start"].as_u64().unwrap(), s["walls"]["peak"].as_u64().unwrap());
@@ -207,7 +172,7 @@ fn newest_checkpoint(out: &Path) -> Option<u64> {
 
 #[test]
 fn a_run_killed_ten_times_ends_with_the_bits_of_one_never_killed() {
-    let f = scene("dam_break_2d", "kill", &[("end_time_s", "0.6")]);
+    let f = common::scene_file("dam_break_2d", &[("end_time_s", "0.6")]);
     let s = f.0.to_str().unwrap();
     let dir = scratch("kill");
     let (straight, killed) = (dir.join("straight"), dir.join("killed"));
@@ -266,7 +231,7 @@ fn signal(child: &Child, sig: i32) {
 
 #[test]
 fn sigterm_and_sigint_checkpoint_write_the_summary_and_exit_within_10_s() {
-    let f = scene("dam_break_2d", "signals", &[]);
+    let f = common::scene_file("dam_break_2d", &[]);
     let s = f.0.to_str().unwrap();
     let dir = scratch("signals");
     let straight = dir.join("straight");
@@ -317,26 +282,26 @@ fn refused(args: &[&str], want: &[&str]) {
 
 #[test]
 fn bad_restarts_and_a_used_folder_are_refused_and_change_nothing() {
-    let f = scene("dam_break_2d", "refused", &[]);
+    let f = common::scene_file("dam_break_2d", &[]);
     let s = f.0.to_str().unwrap();
     let dir = scratch("refused");
     let out = dir.join("run");
     let o = out.to_str().unwrap();
     ok(&["run", s, "--out", o, "--steps", "60", "--checkpoint-every", "30", "--quiet"]);
-    let before = outputs(&out);
+    let before = common::outputs(&out);
     let listing = walk(&out);
 
     // a fresh run into it
     refused(&["run", s, "--out", o, "--steps", "10", "--quiet"], &["--out", "not empty", "--overwrite"]);
     // a restart with another scene
-    let other = scene("dam_break_2d", "refused-other", &[("alpha", "3.0e-5")]);
+    let other = common::scene_file("dam_break_2d", &[("alpha", "3.0e-5")]);
     refused(&["run", other.0.to_str().unwrap(), "--restart", o, "--quiet"], &["checkpoint", "pressure.alpha"]);
     // a restart from a folder with no checkpoint, and a --out that is not the restart's
     let empty = dir.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     refused(&["run", s, "--restart", empty.to_str().unwrap(), "--quiet"], &["--restart", "checkpoints"]);
     refused(&["run", s, "--restart", o, "--out", empty.to_str().unwrap(), "--quiet"], &["--out"]);
-    assert_eq!(outputs(&out), before, "nothing the refusals touched");
+    assert_eq!(common::outputs(&out), before, "nothing the refusals touched");
     assert_eq!(walk(&out), listing);
     assert!(walk(&empty).is_empty());
 
@@ -357,9 +322,8 @@ fn bad_restarts_and_a_used_folder_are_refused_and_change_nothing() {
 
 #[test]
 fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping_its_checkpoint() {
-    let f = scene(
+    let f = common::scene_file(
         "dam_break_2d",
-        "faults",
         &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 10"), ("sweeps", "1")],
     );
     let dir = scratch("faults");
@@ -377,11 +341,7 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("checkpoints/manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["checkpoints"][0]["step"], 40, "the last checkpoint before the fault");
-    for s in common::snapshots(&out) {
-        assert!(common::read_fluid(&s).finite, "{}: nothing non-finite", s.display());
-    }
-    let gauges = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
-    assert!(!gauges.to_lowercase().contains("nan") && !gauges.contains("inf"), "no non-finite gauge value");
+    assert_nothing_non_finite(&out);
     assert!(!out.join("summary.json").exists(), "a failed run writes no summary of a finished one");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -389,9 +349,8 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
 #[test]
 fn an_unstable_scene_stops_with_its_diagnosis_and_no_nan_in_any_file() {
     // WCSPH at four times its acoustic Courant limit: the state blows up within 200 steps
-    let f = scene(
+    let f = common::scene_file(
         "dam_break_2d",
-        "unstable",
         &[("solver", "\"wcsph\"\nacoustic_cfl = 4.0"), ("sweeps", "1"), ("cfl", "1.0"), ("max_s", "1.0e-2")],
     );
     let text = std::fs::read_to_string(&f.0).unwrap();
@@ -411,11 +370,7 @@ fn an_unstable_scene_stops_with_its_diagnosis_and_no_nan_in_any_file() {
         "what went wrong and where: {line}"
     );
     assert!(err.contains("checkpoint is kept"), "{err}");
-    for s in common::snapshots(&out) {
-        assert!(common::read_fluid(&s).finite, "{}: nothing non-finite", s.display());
-    }
-    let gauges = std::fs::read_to_string(out.join("gauges.csv")).unwrap();
-    assert!(!gauges.to_lowercase().contains("nan") && !gauges.contains("inf"), "no non-finite gauge value");
+    assert_nothing_non_finite(&out);
     let kept = eisph::checkpoint::load::<2>(&out).expect("the newest checkpoint reads back");
     assert!(kept.entry.step >= 20, "a checkpoint before the failure");
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());

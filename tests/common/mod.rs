@@ -328,3 +328,60 @@ pub fn plot_problems(path: &Path, min_pixels: usize) -> Vec<String> {
     }
     out
 }
+
+/// A scene file written beside the shipped cases, removed when dropped (also when a test
+/// fails).
+pub struct TempScene(pub PathBuf);
+
+impl Drop for TempScene {
+    fn drop(&mut self) {
+        std::fs::remove_file(&self.0).ok();
+    }
+}
+
+/// Writes `case` with `(key, value)` overrides beside the shipped cases (references
+/// resolve against the scene's folder) and returns its path. An override replaces the
+/// first line setting `key`; a key the case does not set goes into its `[simulation]`
+/// table. One file per call: tests run concurrently, and a scene rewritten while another
+/// test's processes read it would give them other particles.
+pub fn scene_file(case: &str, overrides: &[(&str, &str)]) -> TempScene {
+    let mut text = std::fs::read_to_string(root().join("cases").join(format!("{case}.toml"))).unwrap();
+    for (key, value) in overrides {
+        match text.lines().find(|l| l.starts_with(&format!("{key} ="))).map(str::to_string) {
+            Some(line) => text = text.replacen(&line, &format!("{key} = {value}"), 1),
+            None => text = text.replacen("[simulation]\n", &format!("[simulation]\n{key} = {value}\n"), 1),
+        }
+    }
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = root().join("cases").join(format!(".test-{}-{n}-{case}.toml", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    TempScene(path)
+}
+
+/// The bytes of every file of a run's output that a continued run must write the same:
+/// each snapshot, `gauges.csv`, the XDMF index and (lazy walls) `walls.csv`, by name.
+pub fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = snapshots(out)
+        .into_iter()
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect();
+    for name in ["gauges.csv", "eisph.xdmf", "walls.csv"] {
+        if let Ok(bytes) = std::fs::read(out.join(name)) {
+            files.push((name.into(), bytes));
+        }
+    }
+    files
+}
+
+/// The same files with the same bytes in both outputs ([`outputs`]), snapshots and gauges
+/// among them.
+pub fn assert_same_outputs(reference: &Path, other: &Path, what: &str) {
+    let (a, b) = (outputs(reference), outputs(other));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&a), names(&b), "{what}: the same files");
+    assert!(a.len() > 3, "{what}: snapshots and gauges were written");
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{what}: {name} differs from the uninterrupted run's");
+    }
+}
