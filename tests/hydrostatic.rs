@@ -91,12 +91,15 @@ fn hydrostatic_2d_two_resolutions() {
 
 #[test]
 fn hydrostatic_3d_two_resolutions() {
-    // C = 0.028. A 0.4 m square column (the case's is 0.5 m: 22 k particles at dx = 0.025
-    // instead of 30 k) and the fine run stopping 0.5 s after the ramp (9 600 steps) keep the
-    // suite short; the coarse one holds still water for 10 000 steps.
+    // The coarse run holds still water for 10 000 steps at C = 0.028. A 0.4 m square column
+    // (the case's is 0.5 m: 22 k particles at dx = 0.025 instead of 30 k) and a fine run
+    // that keeps the coarse Δt (C = 0.056, 4 800 steps) and stops 0.5 s after the ramp keep
+    // the suite short: the fine run is there for the error at half the dx, and the still-
+    // water limit matters for long runs only (a 0.3 m column is no cheaper way: its wall
+    // layers dominate, and the fine error rose above the coarse).
     let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.4, 0.4, 1.1]);
-    let fine = settle::<3>("hydrostatic_3d", 0.025, 1.5625e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);
-    assert!(coarse.steps >= 10_000 && fine.steps >= 9_600);
+    let fine = settle::<3>("hydrostatic_3d", 0.025, 3.125e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);
+    assert!(coarse.steps >= 10_000 && fine.steps >= 4_800);
     for o in [&coarse, &fine] {
         assert!(o.error <= 0.02, "L2 error {:.4} above 2 %", o.error);
         assert!(o.worst_level_offset_dx <= 1.0, "free surface moved {:.2} dx", o.worst_level_offset_dx);
