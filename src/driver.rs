@@ -549,7 +549,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 self.checkpoint(observers)?;
             }
             let s = self.ex.comm().take_stats();
-            self.traffic.add(s);
+            self.traffic.add(&s);
             if signal.is_some() {
                 self.interrupted = signal;
                 break;
@@ -622,7 +622,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 solver: self.solver.state(),
                 counts: [self.counts.fluid, self.counts.wall, self.counts.dummy, self.counts.inlet],
                 inflow: self.inflow,
-                traffic: self.traffic,
+                traffic: self.traffic.clone(),
                 step_seconds: self.step_seconds,
                 wall_seconds: self.wall_before + self.segment_start.elapsed().as_secs_f64(),
                 tiles: self.growth.as_ref().map(|g| g.made_bits().to_vec()),
@@ -655,7 +655,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         self.balancer.begin(self.solver.pool());
         let result = self.solver.step_with(&mut self.ex);
         let comm = self.ex.comm().take_stats();
-        self.traffic.add(comm);
+        self.traffic.add(&comm);
         if result.is_ok() {
             self.balancer.record(comm, self.solver.pool());
         }

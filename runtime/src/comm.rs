@@ -30,7 +30,7 @@ pub enum CommError {
 /// Messages and bytes sent, and the time spent blocked receiving, counted since the last
 /// [`Comm::take_stats`]. The blocked time is what a rank waited for others (a neighbour's
 /// halo, a collective's slowest rank): the load balancer subtracts it from the step's time.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CommStats {
     pub messages: u64,
     pub bytes: u64,
@@ -39,15 +39,44 @@ pub struct CommStats {
     /// CPU nanoseconds the waiting thread spent in them (an MPI receive polls, a channel
     /// sleeps): not work, for the balancer's CPU measure.
     pub wait_cpu_ns: u64,
+    /// The messages and bytes above by destination rank (`sent_to[r]`; ranks past the end
+    /// were sent nothing). Collectives count as the point-to-point messages they are made of.
+    #[serde(default)]
+    pub sent_to: Vec<PeerTraffic>,
+}
+
+/// What one rank sent to one peer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct PeerTraffic {
+    pub messages: u64,
+    pub bytes: u64,
 }
 
 impl CommStats {
     /// Adds `other`'s counts to these.
-    pub fn add(&mut self, other: CommStats) {
+    pub fn add(&mut self, other: &CommStats) {
         self.messages += other.messages;
         self.bytes += other.bytes;
         self.wait_ns += other.wait_ns;
         self.wait_cpu_ns += other.wait_cpu_ns;
+        if self.sent_to.len() < other.sent_to.len() {
+            self.sent_to.resize(other.sent_to.len(), PeerTraffic::default());
+        }
+        for (a, b) in self.sent_to.iter_mut().zip(&other.sent_to) {
+            a.messages += b.messages;
+            a.bytes += b.bytes;
+        }
+    }
+
+    /// Accounts one message of `bytes` bytes sent to rank `to`.
+    pub(crate) fn sent(&mut self, to: usize, bytes: usize) {
+        self.messages += 1;
+        self.bytes += bytes as u64;
+        if self.sent_to.len() <= to {
+            self.sent_to.resize(to + 1, PeerTraffic::default());
+        }
+        self.sent_to[to].messages += 1;
+        self.sent_to[to].bytes += bytes as u64;
     }
 
     /// Accounts a wait that began at `start` (wall) and `cpu_start` (this thread's CPU clock).
@@ -95,6 +124,10 @@ pub trait Comm {
 
     /// Counts since the last call, then reset.
     fn take_stats(&mut self) -> CommStats;
+
+    /// Counts since the last [`Self::take_stats`], without resetting them (to measure a
+    /// part of the traffic, e.g. the waits of one exchange, while the owner takes the whole).
+    fn stats(&self) -> &CommStats;
 
     /// Element-wise maximum over ranks.
     fn max(&mut self, values: &mut [f64]) -> Result<(), CommError> {

@@ -12,6 +12,6 @@ pub mod pool;
 pub mod stage;
 pub mod trace;
 
-pub use comm::{Comm, CommError, CommStats, Outgoing, Tag};
+pub use comm::{Comm, CommError, CommStats, Outgoing, PeerTraffic, Tag};
 pub use local::{LocalComm, run_ranks};
 pub use trace::{Event, Trace};

@@ -46,8 +46,7 @@ impl LocalComm {
     }
 
     fn send(&mut self, to: usize, tag: Tag, data: Vec<u8>) -> Result<(), CommError> {
-        self.stats.messages += 1;
-        self.stats.bytes += data.len() as u64;
+        self.stats.sent(to, data.len());
         self.to[to].send(Packet { tag, data }).map_err(|_| CommError::Disconnected { rank: self.rank, peer: to })
     }
 
@@ -109,6 +108,10 @@ impl Comm for LocalComm {
     fn take_stats(&mut self) -> CommStats {
         std::mem::take(&mut self.stats)
     }
+
+    fn stats(&self) -> &CommStats {
+        &self.stats
+    }
 }
 
 /// Runs `rank_main` on `n` in-process ranks, one thread each, and returns their results in
@@ -133,6 +136,7 @@ pub fn run_ranks<R: Send>(n: usize, rank_main: impl Fn(LocalComm) -> R + Sync) -
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::comm::PeerTraffic;
 
     #[test]
     fn ring_exchange_and_collectives() {
@@ -143,6 +147,9 @@ mod tests {
                 let prev = (r + size - 1) % size;
                 let got = c.exchange(vec![(next, 7, vec![r as u8; r + 1])], &[(prev, 7)]).unwrap();
                 assert_eq!(got, vec![vec![prev as u8; prev + 1]]);
+                let ring = c.stats().clone();
+                assert_eq!((ring.messages, ring.bytes), (1, r as u64 + 1));
+                assert_eq!(ring.sent_to.get(next), Some(&PeerTraffic { messages: 1, bytes: r as u64 + 1 }));
                 let mut v = [r as f64, -(r as f64)];
                 c.max(&mut v).unwrap();
                 assert_eq!(v, [(size - 1) as f64, 0.0]);
@@ -154,6 +161,18 @@ mod tests {
                 c.take_stats()
             });
             assert_eq!(results.len(), n);
+            for (r, s) in results.iter().enumerate() {
+                let by_peer = s.sent_to.iter().fold((0, 0), |(m, b), p| (m + p.messages, b + p.bytes));
+                assert_eq!(by_peer, (s.messages, s.bytes), "rank {r}: the peers' counts are the totals");
+                // the ring's message, and the reductions: rank 0 broadcasts to every other
+                // rank, the others gather to rank 0
+                let mut want: Vec<usize> = if r == 0 { (1..n).collect() } else { vec![0] };
+                want.push((r + 1) % n);
+                want.sort();
+                want.dedup();
+                let peers: Vec<usize> = (0..s.sent_to.len()).filter(|&q| s.sent_to[q].messages > 0).collect();
+                assert_eq!(peers, want, "rank {r} of {n}");
+            }
         }
     }
 

@@ -64,9 +64,8 @@ impl Comm for MpiComm {
     }
 
     fn exchange(&mut self, outgoing: Vec<Outgoing>, expected: &[(usize, Tag)]) -> Result<Vec<Vec<u8>>, CommError> {
-        for (_, _, data) in &outgoing {
-            self.stats.messages += 1;
-            self.stats.bytes += data.len() as u64;
+        for (to, _, data) in &outgoing {
+            self.stats.sent(*to, data.len());
         }
         let world = &self.world;
         let mut waited = None;
@@ -95,8 +94,7 @@ impl Comm for MpiComm {
 
     fn gather(&mut self, data: Vec<u8>) -> Result<Option<Vec<Vec<u8>>>, CommError> {
         if self.rank() != 0 {
-            self.stats.messages += 1;
-            self.stats.bytes += data.len() as u64;
+            self.stats.sent(0, data.len());
             self.world.process_at_rank(0).send_with_tag(&data[..], i32::from(GATHER));
             return Ok(None);
         }
@@ -112,8 +110,7 @@ impl Comm for MpiComm {
     fn broadcast(&mut self, data: Vec<u8>) -> Result<Vec<u8>, CommError> {
         if self.rank() == 0 {
             for r in 1..self.size() {
-                self.stats.messages += 1;
-                self.stats.bytes += data.len() as u64;
+                self.stats.sent(r, data.len());
                 self.world.process_at_rank(r as i32).send_with_tag(&data[..], i32::from(BROADCAST));
             }
             Ok(data)
@@ -127,5 +124,9 @@ impl Comm for MpiComm {
 
     fn take_stats(&mut self) -> CommStats {
         std::mem::take(&mut self.stats)
+    }
+
+    fn stats(&self) -> &CommStats {
+        &self.stats
     }
 }
