@@ -53,6 +53,28 @@ pub(crate) struct Krylov {
     a: Vec<Vec<f64>>,
 }
 
+impl Krylov {
+    /// Bytes held by the solver's vectors and pair coefficients (capacity).
+    pub(crate) fn bytes(&self) -> usize {
+        let vectors = [
+            &self.active,
+            &self.offset,
+            &self.diag,
+            &self.rhs,
+            &self.x,
+            &self.r,
+            &self.r_hat,
+            &self.p,
+            &self.v,
+            &self.s,
+            &self.t,
+            &self.p_hat,
+            &self.s_hat,
+        ];
+        8 * (vectors.iter().map(|v| v.capacity()).sum::<usize>() + self.a.iter().map(Vec::capacity).sum::<usize>())
+    }
+}
+
 /// How a solve went.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SolveReport {

@@ -158,6 +158,11 @@ pub struct CellTable {
 }
 
 impl CellTable {
+    /// Bytes held by the table (capacity).
+    pub fn bytes(&self) -> usize {
+        4 * (self.start.capacity() + self.end.capacity())
+    }
+
     /// Rebuilds from the cell index of each stored particle; particles of one cell must be
     /// contiguous (any cell order is allowed, so interior and border cells may be grouped).
     pub fn rebuild(&mut self, n_cells: usize, cell_of: &[u32]) {

@@ -283,6 +283,12 @@ macro_rules! particle_fields {
                 vec![ $( (stringify!($name), <$ty as AsFieldRef>::field_ref(&self.$name)), )* ]
             }
 
+            /// The bytes each field's allocation holds (capacity × element size), by name
+            /// in declaration order: measured, so spare capacity counts.
+            pub fn field_bytes(&self) -> Vec<(&'static str, usize)> {
+                vec![ $( (stringify!($name), self.$name.capacity() * std::mem::size_of::<$ty>()), )* ]
+            }
+
             /// Bytes of persistent storage per particle.
             pub const BYTES_PER_PARTICLE: usize = 0 $( + std::mem::size_of::<$ty>() )*;
 
@@ -407,5 +413,18 @@ mod tests {
         let names: Vec<_> = ps.fields().iter().map(|f| f.0).collect();
         assert_eq!(names, Particles::<3>::FIELD_NAMES);
         assert_eq!(Particles::<3>::BYTES_PER_PARTICLE, 8 + 1 + 24 + 24 + 8 + 8 + 8);
+    }
+
+    #[test]
+    fn field_bytes_are_capacities_of_every_field() {
+        let mut ps = Particles::<2>::with_capacity(10);
+        ps.push(particle(1));
+        let bytes = ps.field_bytes();
+        let names: Vec<_> = bytes.iter().map(|b| b.0).collect();
+        assert_eq!(names, Particles::<2>::FIELD_NAMES);
+        let total: usize = bytes.iter().map(|b| b.1).sum();
+        assert!(ps.id.capacity() >= 10);
+        assert_eq!(total, ps.id.capacity() * Particles::<2>::BYTES_PER_PARTICLE);
+        assert_eq!(bytes[2], ("pos", ps.pos.capacity() * 16));
     }
 }

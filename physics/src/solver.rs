@@ -121,6 +121,16 @@ pub(crate) struct Scratch<const D: usize> {
     pub(crate) rho0: Vec<f64>,
 }
 
+impl<const D: usize> Scratch<D> {
+    /// Bytes held by the scratch arrays (capacity).
+    fn bytes(&self) -> usize {
+        let vectors = [&self.vel_star, &self.acc, &self.shift, &self.x0, &self.u0];
+        let scalars = [&self.source, &self.p_next, &self.p_over_rho2, &self.guard, &self.rho0];
+        8 * D * vectors.iter().map(|v| v.capacity()).sum::<usize>()
+            + 8 * scalars.iter().map(|v| v.capacity()).sum::<usize>()
+    }
+}
+
 pub struct Solver<const D: usize> {
     pub(crate) params: Params,
     pub(crate) consts: Constants,
@@ -148,6 +158,9 @@ pub struct Solver<const D: usize> {
     pub(crate) last_inflow: InflowTally,
     /// Wall particles whose motion is prescribed (pistons); the others are fixed.
     pub(crate) moving: Vec<MovingWalls>,
+    /// Wall time of the neighbour searches so far: migration, halo rebuild, sort and lists,
+    /// waits included [s].
+    pub(crate) neighbour_seconds: f64,
 }
 
 /// max_i |new_i − old_i| over `old`'s entries.
@@ -198,6 +211,7 @@ impl<const D: usize> Solver<D> {
             inflow: Inflow::default(),
             last_inflow: InflowTally::default(),
             moving: Vec::new(),
+            neighbour_seconds: 0.0,
         }
     }
 
@@ -309,6 +323,20 @@ impl<const D: usize> Solver<D> {
 
     pub fn last_stats(&self) -> StepStats {
         self.last
+    }
+
+    /// Wall time of all neighbour searches so far ([`Self::neighbours`]) [s].
+    pub fn neighbour_seconds(&self) -> f64 {
+        self.neighbour_seconds
+    }
+
+    /// The bytes this solver's allocations hold (capacity), by what: the subdomain's
+    /// ([`Subdomain::memory`]), the stages' scratch and the ISPH solver's vectors.
+    pub fn memory(&self) -> Vec<(&'static str, usize)> {
+        let mut m = self.sub.memory();
+        m.push(("stage scratch", self.scratch.bytes()));
+        m.push(("isph solver", self.krylov.bytes()));
+        m
     }
 
     pub fn particles(&self) -> &Particles<D> {
@@ -480,8 +508,10 @@ impl<const D: usize> Solver<D> {
             Some(p) => p.install(|| self.sub.build_lists(support2)),
             None => self.sub.build_lists(support2),
         }
+        let end = Instant::now();
+        self.neighbour_seconds += (end - start).as_secs_f64();
         if let Some(r) = &self.recorder {
-            r.exchange("neighbours", start, Instant::now());
+            r.exchange("neighbours", start, end);
         }
         let n = self.sub.particles.len();
         let s = &mut self.scratch;

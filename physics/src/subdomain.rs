@@ -336,14 +336,36 @@ impl<const D: usize> Subdomain<D> {
 
     /// Bytes held by this subdomain's arrays (capacity), for memory reports.
     pub fn bytes(&self) -> usize {
-        let np = self.particles.id.capacity() + self.spare.id.capacity();
-        np * Particles::<D>::BYTES_PER_PARTICLE
-            + self.blocks.iter().map(|b| b.bytes()).sum::<usize>()
-            + 4 * (self.cell_of.capacity()
-                + self.keys.capacity()
-                + self.order.capacity()
-                + self.parent_index.capacity())
-            + 4 * (self.counts.capacity() + 2 * self.grid.n_cells())
+        self.memory().iter().map(|m| m.1).sum()
+    }
+
+    /// The bytes this subdomain's allocations hold (capacity × element size), by what they
+    /// are: each particle field (owned and halo), then the structures built over them.
+    pub fn memory(&self) -> Vec<(&'static str, usize)> {
+        let u32s = |v: &Vec<u32>| 4 * v.capacity();
+        let flags = |v: &Vec<bool>| v.capacity();
+        let mut m = self.particles.field_bytes();
+        m.extend([
+            // the sort's second copy of every field (swapped with the particles each sort)
+            ("sort buffer", self.spare.field_bytes().iter().map(|f| f.1).sum()),
+            (
+                "neighbour lists",
+                self.blocks.iter().map(|b| b.bytes()).sum::<usize>()
+                    + self.blocks.capacity() * std::mem::size_of::<BlockNeighbours>(),
+            ),
+            (
+                "cell table",
+                self.cells.bytes()
+                    + u32s(&self.cell_of)
+                    + flags(&self.border_cell)
+                    + flags(&self.wet_cell)
+                    + flags(&self.has_fluid),
+            ),
+            ("sort scratch", u32s(&self.keys) + u32s(&self.counts) + u32s(&self.order)),
+            ("dummy links", u32s(&self.parent_index)),
+            ("halo maps", self.recv_maps.iter().map(u32s).sum::<usize>() + 24 * self.recv_maps.capacity()),
+        ]);
+        m
     }
 }
 

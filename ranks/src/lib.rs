@@ -185,6 +185,20 @@ pub fn owned_part<const D: usize>(
     mine
 }
 
+/// What a rank's migrations ([`Exchange::redistribute`]) moved and waited for, since its
+/// [`Decomposed`] was built. Handovers of a rebalance ([`Decomposed::resplit`]) are not
+/// migrations and are not counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MigrationTally {
+    /// Owned particles handed to neighbours, and received from them.
+    pub sent: u64,
+    pub received: u64,
+    /// Nanoseconds the redistributions (migration and halo rebuild) were blocked receiving:
+    /// the part of the communicator's wait time ([`eisph_runtime::CommStats::wait_ns`])
+    /// spent in them.
+    pub wait_ns: u64,
+}
+
 /// One rank's link to the others.
 pub struct Decomposed<'c, C: Comm + ?Sized, const D: usize> {
     comm: &'c mut C,
@@ -195,12 +209,24 @@ pub struct Decomposed<'c, C: Comm + ?Sized, const D: usize> {
     send: Vec<Vec<u32>>,
     /// Per link: where the received particles went, as offsets from `n_owned`.
     recv: Vec<Vec<u32>>,
+    tally: MigrationTally,
 }
 
 impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
     pub fn new(comm: &'c mut C, slices: SliceGrid<D>, global: CellGrid<D>) -> Self {
         let plan = slices.plan(comm.rank());
-        Self { comm, slices, plan, global, send: Vec::new(), recv: Vec::new() }
+        Self { comm, slices, plan, global, send: Vec::new(), recv: Vec::new(), tally: MigrationTally::default() }
+    }
+
+    /// The migrations so far.
+    pub fn tally(&self) -> MigrationTally {
+        self.tally
+    }
+
+    /// Bytes held by the per-link send and receive lists of the halo (capacity).
+    pub fn bytes(&self) -> usize {
+        let lists = |v: &Vec<Vec<u32>>| v.iter().map(|l| 4 * l.capacity()).sum::<usize>() + 24 * v.capacity();
+        lists(&self.send) + lists(&self.recv)
     }
 
     pub fn comm(&mut self) -> &mut C {
@@ -286,6 +312,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
             return Err(ExchangeError::Lost { id, owner, rank });
         }
         let leavers = sub.take_leavers(plan.links.len(), |i| dest[i]);
+        self.tally.sent += leavers.iter().map(|p| p.len() as u64).sum::<u64>();
         let outgoing = plan
             .links
             .iter()
@@ -301,6 +328,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
         for bytes in &got {
             arrivals.unpack_append(bytes).map_err(bad("migration"))?;
         }
+        self.tally.received += arrivals.len() as u64;
         sub.append_owned(&arrivals);
         Ok(())
     }
@@ -388,9 +416,12 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
             sub.sort_owned();
             return Ok(());
         }
+        let waited = self.comm.stats().wait_ns;
         self.migrate(sub)?;
         sub.sort_owned();
-        self.rebuild_halo(sub)
+        let halo = self.rebuild_halo(sub);
+        self.tally.wait_ns += self.comm.stats().wait_ns.saturating_sub(waited);
+        halo
     }
 
     fn exchange_f64(&mut self, field: Field, border: &[f64], halo: &mut [f64]) -> Result<(), ExchangeError> {
