@@ -12,6 +12,7 @@
 //! operations (gathers for output, reductions for checks) line up; what only rank 0 does
 //! (writing files, printing) it decides by `run.rank()`.
 
+use crate::accounting::Accounting;
 use crate::balance::Balancer;
 use crate::checkpoint::{self, CheckpointError, Policy, RunState};
 use crate::containment::Walls;
@@ -220,6 +221,8 @@ pub struct Run<'c, C: Comm + ?Sized, const D: usize> {
     pub traffic: CommStats,
     /// Wall time spent in steps (observers excluded) [s].
     pub step_seconds: f64,
+    /// Per-rank accounting of the steps of this process ([`crate::accounting`]).
+    pub accounting: Accounting,
     /// The load balancer: windows of measured times, the faces' iteration on rank 0.
     pub balancer: Balancer,
     /// Neighbours of a particle in the bulk, for the modelled cost.
@@ -405,6 +408,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             trace,
             traffic: CommStats::default(),
             step_seconds: 0.0,
+            accounting: Accounting::default(),
             balancer,
             full_neighbourhood,
             wall_set,
@@ -535,11 +539,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             }
         }
         while !stop.reached(&self.solver) {
-            let stats = self.step()?;
-            self.grow_walls(&stats)?;
-            if self.ranks() > 1 && self.balancer.due(self.solver.steps()) {
-                self.rebalance()?;
-            }
+            let stats = self.step_accounted()?;
             let mut stopped = false;
             for o in observers.iter_mut() {
                 stopped |= o.after_step(self, &stats)? == Control::Stop;
@@ -646,6 +646,38 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         Ok(())
     }
 
+    /// A step, the wall growth after it and the rebalance when one is due, accounted
+    /// ([`crate::accounting`]: marks before, after the growth and after the rebalance).
+    fn step_accounted(&mut self) -> Result<StepStats, RunError> {
+        let start = self.accounting.mark(&self.solver, self.ex.tally());
+        let stats = self.step()?;
+        self.grow_walls(&stats)?;
+        let grown = self.ex.comm().take_stats();
+        self.traffic.add(&grown);
+        self.accounting.traffic(&grown);
+        let stepped = self.accounting.mark(&self.solver, self.ex.tally());
+        let end = if self.ranks() > 1 && self.balancer.due(self.solver.steps()) {
+            self.rebalance()?;
+            let balanced = self.ex.comm().take_stats();
+            self.traffic.add(&balanced);
+            self.accounting.traffic(&balanced);
+            self.accounting.mark(&self.solver, self.ex.tally())
+        } else {
+            stepped
+        };
+        let (owned, stored) = (self.solver.sub.n_owned(), self.solver.particles().len());
+        self.accounting.record(&start, &stepped, &end, owned, stored - owned);
+        Ok(stats)
+    }
+
+    /// The bytes this rank's allocations hold (capacity), by what ([`Solver::memory`] and
+    /// the halo's send and receive lists).
+    pub fn memory(&self) -> Vec<(&'static str, usize)> {
+        let mut m = self.solver.memory();
+        m.push(("exchange lists", self.ex.bytes()));
+        m
+    }
+
     /// One step of the solver, with the checks every run makes: particles are conserved.
     fn step(&mut self) -> Result<StepStats, RunError> {
         if let Some(t) = &self.trace {
@@ -656,6 +688,7 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
         let result = self.solver.step_with(&mut self.ex);
         let comm = self.ex.comm().take_stats();
         self.traffic.add(&comm);
+        self.accounting.traffic(&comm);
         if result.is_ok() {
             self.balancer.record(comm, self.solver.pool());
         }

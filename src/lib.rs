@@ -3,6 +3,7 @@
 //! The binary (`src/main.rs`) is a thin CLI over this facade, which assembles a run from a
 //! scene: scene → particles + geometry → solver → output, gauges and summary.
 
+pub mod accounting;
 pub mod balance;
 pub mod check;
 pub mod checkpoint;

@@ -8,6 +8,7 @@
 //! outputs are observers of the driver's loop: [`Snapshots`], [`GaugeSampler`],
 //! [`Progress`] and the containment check ([`ContainmentCheck`]).
 
+use crate::accounting::{self, RankAccount};
 use crate::balance::{self, BalanceReport, Balancer, Window};
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{
@@ -89,9 +90,16 @@ pub struct Parallel {
     pub split: Split,
     /// Owned particles per rank at the end, by kind.
     pub particles_per_rank: Vec<Counts>,
-    /// Point-to-point messages and bytes per step, all ranks together.
+    /// Point-to-point messages and bytes per step, all ranks together: the sums of
+    /// `per_rank` (steps, wall growth and rebalances; output and checkpoints excluded).
     pub messages_per_step: f64,
     pub bytes_per_step: f64,
+    /// Halo particles over owned particles, all ranks together (Σ halo / Σ owned).
+    pub halo_over_owned: f64,
+    /// Each part of the step time, its maximum over ranks [s per step].
+    pub seconds_per_step: accounting::Split,
+    /// Each rank's accounting, means over the steps of this process ([`crate::accounting`]).
+    pub per_rank: Vec<RankAccount>,
     /// Share of the stage exchanges' time hidden behind interior tasks (with `--trace`).
     pub overlap: Option<Overlap>,
     /// The load balancer's policy, moves and the imbalance of the measured times.
@@ -718,9 +726,13 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     )?;
     let wall = run.wall_before + started.elapsed().as_secs_f64();
 
-    // Collective wrap-up: traffic, particle counts per rank, containment, trace.
-    let mut totals = [run.traffic.messages as f64, run.traffic.bytes as f64];
-    run.comm().sum(&mut totals)?;
+    // Collective wrap-up: accounting and particle counts per rank, containment, trace.
+    let rank = run.rank();
+    let account = run.accounting.report(rank, &run.memory(), run.solver.particles().len());
+    let accounts: Vec<RankAccount> = match run.comm().gather(encode_state(&account))? {
+        Some(parts) => parts.iter().map(|p| decode_state(accounting::KEY, p)).collect::<Result<_, _>>()?,
+        None => Vec::new(),
+    };
     let mut owned = Vec::with_capacity(5 * u64::SIZE);
     for n in run.solver.particles().count_by_kind_of(run.solver.sub.n_owned()) {
         (n as u64).put(&mut owned);
@@ -779,6 +791,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         idle_at_end: idle.iter().sum(),
     };
     let counts = run.counts;
+    let (halo_over_owned, seconds_per_step) = accounting::run_wide(&accounts);
     let summary = Summary {
         eisph_version: env!("CARGO_PKG_VERSION"),
         scene: scene.path.display().to_string(),
@@ -820,8 +833,11 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
             threads_per_rank: run.threads,
             split: run.split,
             particles_per_rank: per_rank,
-            messages_per_step: totals[0] / steps,
-            bytes_per_step: totals[1] / steps,
+            messages_per_step: accounts.iter().map(|a| a.messages_per_step).sum(),
+            bytes_per_step: accounts.iter().map(|a| a.bytes_per_step).sum(),
+            halo_over_owned,
+            seconds_per_step,
+            per_rank: accounts,
             overlap: events.as_deref().map(overlap),
             balance: run.balancer.report(),
         },

@@ -3,10 +3,13 @@
 //! for bit, as one in-process rank, and the runs really had 2 and 3 ranks
 //! (`--expect-ranks`, and the summary says `mpi`): a binary linked to one MPI but launched
 //! by another would run as separate size-1 processes. `eisph study` and `eisph stress` under `mpirun -np 2` give what one rank gives
-//! (and say they ran on 2 ranks). scripts/test runs the suite with `--features mpi`.
+//! (and say they ran on 2 ranks). The contract runs also check each rank's accounting in
+//! `summary.json` (tests/checks/accounting.rs). scripts/test runs the suite with `--features mpi`.
 
 #![cfg(feature = "mpi")]
 
+#[path = "checks/accounting.rs"]
+mod checks;
 mod common;
 
 use std::path::Path;
@@ -142,6 +145,8 @@ fn contract(case: &str, overrides: &[&str]) {
         let s = mpirun(np, scene_path, &out);
         assert_eq!(s["parallel"]["backend"], "mpi");
         assert_eq!(s["parallel"]["ranks"], np);
+        // each process accounts for its rank: particles, messages both ways, time, memory
+        checks::check_accounts(&s, false);
         let state = common::final_state(&out);
         assert_eq!(reference.id, state.id);
         for ((name, a), (_, b)) in reference.bits.iter().zip(&state.bits) {
