@@ -11,15 +11,14 @@
 use crate::balance::{self, BalanceReport, Balancer, Window};
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{
-    Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, decode_state, encode_state, gather_particles,
-    on_ranks,
+    Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, decode_state, encode_state, on_ranks,
 };
 use crate::gauges::{GaugeState, Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotIndex, SnapshotWriter, write_atomic};
 use crate::plot::{Figure, Series, write_panels};
 use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
-use eisph_physics::{Kind, Solver, StepStats, SweepPolicy};
+use eisph_physics::{Kind, Particles, Solver, StepStats, SweepPolicy};
 use eisph_ranks::Split;
 use eisph_runtime::trace::{Overlap, overlap, write_chrome_trace};
 use eisph_runtime::{Comm, Event};
@@ -321,11 +320,10 @@ pub fn run_on<C: Comm + ?Sized>(comm: &mut C, scene: &Scene, opts: &RunOptions) 
     }
 }
 
-/// Snapshots at every output interval and of the final state; gathered on rank 0, which
-/// writes them.
+/// Snapshots at every output interval and of the final state: every rank writes its own
+/// particles (module [`crate::output`]), rank 0 the index over the pieces.
 pub struct Snapshots {
     writer: Option<SnapshotWriter>,
-    enabled: bool,
     schedule: Schedule,
     attrs: [(&'static str, f64); 2],
     last_step: Option<u64>,
@@ -333,13 +331,18 @@ pub struct Snapshots {
 }
 
 impl Snapshots {
-    pub fn new<const D: usize>(scene: &Scene, out: &Path, root: bool, solver: &Solver<D>) -> Result<Self, RunError> {
+    /// The snapshots of rank `rank` of `ranks` into `out`; none if the scene turns them off.
+    pub fn new<const D: usize>(
+        scene: &Scene,
+        out: &Path,
+        (rank, ranks): (usize, usize),
+        solver: &Solver<D>,
+    ) -> Result<Self, RunError> {
         let enabled = scene.simulation.snapshots;
-        let writer = if root && enabled { Some(SnapshotWriter::new(out, "eisph", D)?) } else { None };
+        let writer = if enabled { Some(SnapshotWriter::for_rank(out, "eisph", D, rank, ranks)?) } else { None };
         let p = solver.params();
         Ok(Self {
             writer,
-            enabled,
             schedule: Schedule::new(scene.simulation.output_interval_s),
             attrs: [("dx", p.dx), ("h", p.h())],
             last_step: None,
@@ -347,21 +350,43 @@ impl Snapshots {
         })
     }
 
-    /// Collective: every rank sends its particles to rank 0.
+    /// Collective: every rank writes its piece, then rank 0 gathers the pieces' lengths
+    /// (8 bytes a rank) and indexes the step. A rank that failed to write reports
+    /// `u64::MAX` and its error; rank 0 then leaves the step out of the index.
     fn write<C: Comm + ?Sized, const D: usize>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
         self.last_step = Some(run.solver.steps());
-        if !self.enabled {
-            return Ok(());
-        }
+        let Some(w) = self.writer.as_mut() else { return Ok(()) };
         run.solver.refresh_density();
+        let (step, time) = (run.solver.steps(), run.solver.time());
         let (solver, comm) = run.parts();
-        let gathered = gather_particles(comm, solver)?;
-        if let (Some(all), Some(w)) = (gathered, self.writer.as_mut()) {
-            w.write(run.solver.steps(), run.solver.time(), &self.attrs, &all.fields())?;
-            self.written += 1;
+        let piece = w.write_piece(step, time, &self.attrs, &owned_by_id(solver).fields());
+        let len = piece.as_ref().map_or(u64::MAX, |p| p.len() as u64);
+        if let Some(parts) = comm.gather(len.to_le_bytes().to_vec())? {
+            let lens: Vec<u64> = parts
+                .iter()
+                .map(|b| b.as_slice().try_into().map(u64::from_le_bytes))
+                .collect::<Result<_, _>>()
+                .map_err(|_| RunError::Invariant("snapshot: a piece length is not 8 bytes".into()))?;
+            if let Ok(mine) = &piece
+                && lens.iter().all(|&n| n != u64::MAX)
+            {
+                w.index_step(mine.clone(), &lens.iter().map(|&n| n as usize).collect::<Vec<_>>())?;
+            }
         }
+        piece?;
+        self.written += 1;
         Ok(())
     }
+}
+
+/// A copy of the rank's owned particles sorted by id, as a piece stores them.
+fn owned_by_id<const D: usize>(solver: &Solver<D>) -> Particles<D> {
+    let ps = solver.particles();
+    let mut order: Vec<u32> = (0..solver.sub.n_owned() as u32).collect();
+    order.sort_unstable_by_key(|&i| ps.id[i as usize]);
+    let mut sorted = Particles::default();
+    ps.gather_into(&order, &mut sorted);
+    sorted
 }
 
 impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {
@@ -399,12 +424,17 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {
         }))
     }
 
-    fn resume(&mut self, _: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
+    /// Rank 0 removes the pieces the checkpoint's index does not list; the others wait
+    /// for it, so that none of their new pieces is taken for a leftover.
+    fn resume(&mut self, run: &mut Run<'_, C, D>, state: Option<&[u8]>) -> Result<(), RunError> {
         let Some(bytes) = state else { return Ok(()) };
         let s: SnapshotState = decode_state(Observer::<C, D>::key(self), bytes)?;
         (self.schedule, self.last_step, self.written) = (s.schedule, s.last_step, s.written);
         if let Some(w) = self.writer.as_mut() {
-            w.resume(s.index)?;
+            if run.rank() == 0 {
+                w.resume(s.index)?;
+            }
+            run.parts().1.barrier()?;
         }
         Ok(())
     }
@@ -707,7 +737,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let counts = run.counts;
     let mut progress = Progress::new(root && opts.progress, end, counts.total);
     let mut check = ContainmentCheck::new(scene, progress.bar.clone());
-    let mut snapshots = Snapshots::new(scene, &opts.out, root, &run.solver)?;
+    let mut snapshots = Snapshots::new(scene, &opts.out, (run.rank(), size), &run.solver)?;
     let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
     let mut wall_log = WallLog::default();
     let mut faults = crate::faults::Faults::new(progress.bar.clone());

@@ -149,7 +149,9 @@ fn roundtrip<const D: usize>() {
     check_attr(&json, "step", "uint64", 42);
     check_attr(&json, "dx", "float64", 0.01f64.to_bits());
     check_attr(&json, "h", "float64", 0.013f64.to_bits());
-    assert_eq!(json["attrs"].as_object().unwrap().len(), 4, "{}", json["attrs"]);
+    check_attr(&json, "rank", "uint64", 0);
+    check_attr(&json, "ranks", "uint64", 1);
+    assert_eq!(json["attrs"].as_object().unwrap().len(), 6, "{}", json["attrs"]);
 
     let vertices: Vec<u64> = (0..n as u64).collect();
     let v = &json["vertices"];

@@ -23,15 +23,13 @@ fn summary(out: &Path) -> serde_json::Value {
 fn snapshot_counts(out: &Path) -> Vec<(usize, usize, bool, bool)> {
     common::snapshots(out)
         .iter()
-        .map(|file| {
-            let f = hdf5_pure::File::open(file).expect("hdf5");
-            let kind = f.dataset("kind").unwrap().read_u8().unwrap();
-            let id = f.dataset("id").unwrap().read_u64().unwrap();
-            let unique = id.windows(2).all(|w| w[0] < w[1]);
-            let finite = ["pos", "vel", "p", "rho"]
-                .iter()
-                .all(|k| f.dataset(k).unwrap().read_f64().unwrap().iter().all(|x| x.is_finite()));
-            let n = |k: u8| kind.iter().filter(|&&c| c == k).count();
+        .map(|step| {
+            // read_snapshot checks that no id is in two pieces; the merge sorts by id
+            let s = common::read_snapshot(step);
+            let kind = s.kind();
+            let unique = s.id.windows(2).all(|w| w[0] < w[1]);
+            let finite = ["pos", "vel", "p", "rho"].iter().all(|k| s.f64s(k).iter().all(|x| x.is_finite()));
+            let n = |k: u64| kind.iter().filter(|&&c| c == k).count();
             (n(0), n(3), unique, finite)
         })
         .collect()

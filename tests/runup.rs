@@ -61,9 +61,8 @@ fn check_state(scene: &Scene, out: &Path) {
     let count = |f: &Path| {
         let fluid = common::read_fluid(f);
         let pos = {
-            let h = hdf5_pure::File::open(f).unwrap();
-            let kind = h.dataset("kind").unwrap().read_u8().unwrap();
-            let p = h.dataset("pos").unwrap().read_f64().unwrap();
+            let s = common::read_snapshot(f);
+            let (kind, p) = (s.kind(), s.f64s("pos"));
             (0..kind.len()).filter(|&i| kind[i] == 0).map(|i| [p[2 * i], p[2 * i + 1]]).collect::<Vec<_>>()
         };
         assert!(fluid.finite, "{}: all finite", f.display());

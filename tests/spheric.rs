@@ -81,8 +81,8 @@ fn spheric_test2_at_dx_0_04_meets_the_measurements() {
 
     let count = count_snapshots(&scene, &dir);
     let last = read_fluid(snapshots(&dir).last().expect("a snapshot"));
-    let file = hdf5_pure::File::open(snapshots(&dir).first().expect("a snapshot")).expect("hdf5");
-    let fluid0 = file.dataset("kind").unwrap().read_u8().unwrap().iter().filter(|&&k| k == Kind::Fluid as u8).count();
+    let first = common::read_snapshot(snapshots(&dir).first().expect("a snapshot"));
+    let fluid0 = first.kind().iter().filter(|&&k| k == Kind::Fluid as u64).count();
     let (lx, ly) = (3.24, 1.0);
     let outside =
         last.pos.iter().filter(|x| !(x[0] >= 0.0 && x[0] <= lx && x[1] >= 0.0 && x[1] <= ly && x[2] >= 0.0)).count();

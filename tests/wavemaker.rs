@@ -106,9 +106,8 @@ fn the_wave_at_ten_depths_has_the_height_asked_for() {
     let (first, last) = (read_fluid(&files[0]), read_fluid(files.last().expect("a snapshot")));
     assert_eq!(first.id, last.id, "fluid particles conserved");
     assert!(last.finite, "non-finite fluid state");
-    let snap = hdf5_pure::File::open(files.last().unwrap()).expect("hdf5");
-    let kind = snap.dataset("kind").unwrap().read_u8().unwrap();
-    let pos = snap.dataset("pos").unwrap().read_f64().unwrap();
+    let snap = common::read_snapshot(files.last().unwrap());
+    let (kind, pos) = (snap.kind(), snap.f64s("pos"));
     let fluid: Vec<&[f64]> = pos.chunks_exact(2).zip(&kind).filter(|(_, k)| **k == 0).map(|(x, _)| x).collect();
     let tank = scene.walls.iter().find(|w| w.kind == eisph::scene::WallKind::Tank).expect("tank");
     // the run ends after the paddle has stopped: its face is at the stroke

@@ -1,9 +1,9 @@
-//! One HDF5 file per snapshot, written from the particle field list, and the XDMF index
-//! over all of them rewritten after each one.
+//! One HDF5 file per rank and snapshot, written from the particle field list, and the
+//! XDMF index over all of them, rewritten by rank 0 after each snapshot.
 
 use super::OutputError;
 use super::atomic::{write_atomic, write_atomic_with};
-use super::xdmf::{self, DatasetDesc, Number, SnapshotDesc, VERTICES};
+use super::xdmf::{self, DatasetDesc, Number, PieceDesc, SnapshotDesc, VERTICES};
 use eisph_physics::particles::{FieldRef, Kind};
 use hdf5_pure::{AttrValue, FileBuilder};
 use std::io;
@@ -12,10 +12,10 @@ use std::path::{Path, PathBuf};
 /// The field whose values are the particle positions, written as the XDMF Geometry.
 pub const POSITION_FIELD: &str = "pos";
 
-/// Root attributes every snapshot carries besides the caller's.
-const RESERVED_ATTRS: [&str; 2] = ["time", "step"];
+/// Root attributes every piece carries besides the caller's.
+const RESERVED_ATTRS: [&str; 4] = ["time", "step", "rank", "ranks"];
 
-/// The snapshots a writer has written, as a checkpoint keeps them ([`SnapshotWriter::index`]).
+/// The snapshots a writer has indexed, as a checkpoint keeps them ([`SnapshotWriter::index`]).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SnapshotIndex(Vec<SnapshotDesc>);
 
@@ -29,28 +29,56 @@ impl SnapshotIndex {
     }
 }
 
-/// Writes `DIR/snapshots/PREFIX_<step>.h5` files and keeps `DIR/PREFIX.xdmf` listing them.
+/// What one rank wrote of a snapshot ([`SnapshotWriter::write_piece`]): rank 0 indexes
+/// the step with its own piece and every rank's length ([`SnapshotWriter::index_step`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Piece {
+    step: u64,
+    time: f64,
+    len: usize,
+    datasets: Vec<DatasetDesc>,
+}
+
+impl Piece {
+    /// Particles in the piece; 0 when the rank held none and wrote no file.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// One rank's writer of `DIR/snapshots/PREFIX_<step>/rank-<rank>.h5`; rank 0's also keeps
+/// `DIR/PREFIX.xdmf` listing every piece of every snapshot.
 #[derive(Debug)]
 pub struct SnapshotWriter {
     dir: PathBuf,
     prefix: String,
     dim: usize,
-    /// The snapshots written so far, ordered by step.
+    rank: usize,
+    ranks: usize,
+    /// Rank 0: the snapshots indexed so far, ordered by step.
     snapshots: Vec<SnapshotDesc>,
 }
 
 impl SnapshotWriter {
-    /// A writer for a `dim`-D run (2 or 3) into `dir`, creating `dir/snapshots`.
-    ///
-    /// The index starts empty: it lists the snapshots this writer writes.
+    /// The writer of a one-rank `dim`-D run (2 or 3) into `dir`, creating `dir/snapshots`.
     pub fn new(dir: &Path, prefix: &str, dim: usize) -> Result<Self, OutputError> {
+        Self::for_rank(dir, prefix, dim, 0, 1)
+    }
+
+    /// The writer of rank `rank` of `ranks`. The index starts empty: it lists the
+    /// snapshots this run writes.
+    pub fn for_rank(dir: &Path, prefix: &str, dim: usize, rank: usize, ranks: usize) -> Result<Self, OutputError> {
         if dim != 2 && dim != 3 {
             return Err(OutputError::Dimension(dim));
         }
         check_name(prefix)?;
         let snapshots = dir.join("snapshots");
         std::fs::create_dir_all(&snapshots).map_err(|source| OutputError::Io { path: snapshots, source })?;
-        Ok(Self { dir: dir.to_path_buf(), prefix: prefix.to_owned(), dim, snapshots: Vec::new() })
+        Ok(Self { dir: dir.to_path_buf(), prefix: prefix.to_owned(), dim, rank, ranks, snapshots: Vec::new() })
     }
 
     /// `DIR/PREFIX.xdmf`, the file to open in ParaView.
@@ -58,20 +86,27 @@ impl SnapshotWriter {
         self.dir.join(format!("{}.xdmf", self.prefix))
     }
 
-    /// `DIR/snapshots/PREFIX_<step>.h5`, the step zero-padded to six digits.
-    pub fn snapshot_path(&self, step: u64) -> PathBuf {
-        self.dir.join(self.relative_snapshot_path(step))
+    /// `DIR/snapshots/PREFIX_<step>`, the folder of a snapshot's pieces (the step
+    /// zero-padded to six digits).
+    pub fn step_dir(&self, step: u64) -> PathBuf {
+        self.dir.join(self.relative_step_dir(step))
     }
 
-    fn relative_snapshot_path(&self, step: u64) -> String {
-        format!("snapshots/{}_{step:06}.h5", self.prefix)
+    /// `DIR/snapshots/PREFIX_<step>/rank-<rank>.h5`, the rank zero-padded to five digits.
+    pub fn piece_path(&self, step: u64, rank: usize) -> PathBuf {
+        self.dir.join(self.relative_piece_path(step, rank))
     }
 
-    /// Writes the snapshot of `step` at `time` [s] with root attributes `time`, `step` and
-    /// `attrs` and one dataset per field, then rewrites the index; returns the file's path.
-    ///
-    /// Vector fields are stored as `[N, dim]` f64, scalars as `[N]` f64, ids as `[N]` u64
-    /// and kinds as `[N]` u8. Writing a step again replaces its file and its index entry.
+    fn relative_step_dir(&self, step: u64) -> String {
+        format!("snapshots/{}_{step:06}", self.prefix)
+    }
+
+    fn relative_piece_path(&self, step: u64, rank: usize) -> String {
+        format!("{}/rank-{rank:05}.h5", self.relative_step_dir(step))
+    }
+
+    /// One-rank runs: [`Self::write_piece`] then [`Self::index_step`]; returns the piece's
+    /// path (not written if `fields` hold no particle).
     pub fn write(
         &mut self,
         step: u64,
@@ -79,48 +114,109 @@ impl SnapshotWriter {
         attrs: &[(&str, f64)],
         fields: &[(&str, FieldRef)],
     ) -> Result<PathBuf, OutputError> {
+        let piece = self.write_piece(step, time, attrs, fields)?;
+        let len = piece.len;
+        self.index_step(piece, &[len])?;
+        Ok(self.piece_path(step, self.rank))
+    }
+
+    /// Writes this rank's piece of the snapshot of `step` at `time` [s]: root attributes
+    /// `time`, `step`, `rank`, `ranks` and `attrs`, one dataset per field. `fields` are the
+    /// rank's particles in id order. A rank without particles writes no file (and removes
+    /// the one an earlier write of the step left).
+    ///
+    /// Vector fields are stored as `[N, dim]` f64, scalars as `[N]` f64, ids as `[N]` u64
+    /// and kinds as `[N]` u8. Writing a step again replaces its piece.
+    pub fn write_piece(
+        &mut self,
+        step: u64,
+        time: f64,
+        attrs: &[(&str, f64)],
+        fields: &[(&str, FieldRef)],
+    ) -> Result<Piece, OutputError> {
         if !time.is_finite() {
             return Err(OutputError::Time(time));
         }
         check_attrs(attrs)?;
         let (len, datasets) = self.layout(fields)?;
         let vertices = u32::try_from(len).map_err(|_| OutputError::TooManyParticles(len))?;
+        let path = self.piece_path(step, self.rank);
+        if len == 0 {
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != io::ErrorKind::NotFound => return Err(OutputError::Io { path, source: e }),
+                _ => {}
+            }
+        } else {
+            let folder = self.step_dir(step);
+            std::fs::create_dir_all(&folder).map_err(|source| OutputError::Io { path: folder, source })?;
+            let whose = [("rank", self.rank as u64), ("ranks", self.ranks as u64)];
+            let builder = encode(step, time, &whose, attrs, fields, len, vertices);
+            write_atomic_with(&path, |w| builder.finish_to(w).map_err(hdf5_io_error))?;
+        }
+        Ok(Piece { step, time, len, datasets })
+    }
 
-        let path = self.snapshot_path(step);
-        let builder = encode(step, time, attrs, fields, len, vertices);
-        write_atomic_with(&path, |w| builder.finish_to(w).map_err(hdf5_io_error))?;
-
-        let entry = SnapshotDesc { file: self.relative_snapshot_path(step), step, time, len, datasets };
-        match self.snapshots.binary_search_by_key(&step, |s| s.step) {
+    /// Rank 0, once every rank's piece of a step is on disk: lists the step in the index
+    /// with a piece for each rank whose length in `lens` (by rank) is not 0, and rewrites
+    /// the index. `mine` is rank 0's own piece (the ranks write the same datasets).
+    pub fn index_step(&mut self, mine: Piece, lens: &[usize]) -> Result<(), OutputError> {
+        if lens.len() != self.ranks || lens.get(self.rank) != Some(&mine.len) {
+            return Err(OutputError::Pieces { lens: lens.to_vec(), ranks: self.ranks, len: mine.len });
+        }
+        let pieces = (lens.iter().enumerate())
+            .filter(|(_, len)| **len > 0)
+            .map(|(rank, &len)| PieceDesc { file: self.relative_piece_path(mine.step, rank), rank, len })
+            .collect();
+        let entry = SnapshotDesc { step: mine.step, time: mine.time, pieces, datasets: mine.datasets };
+        match self.snapshots.binary_search_by_key(&entry.step, |s| s.step) {
             Ok(i) => self.snapshots[i] = entry,
             Err(i) => self.snapshots.insert(i, entry),
         }
         let index = xdmf::index(&self.prefix, self.dim, POSITION_FIELD, &self.snapshots);
-        write_atomic(&self.index_path(), index.as_bytes())?;
-        Ok(path)
+        write_atomic(&self.index_path(), index.as_bytes())
     }
 
-    /// The snapshots written so far, for a checkpoint.
+    /// The snapshots indexed so far, for a checkpoint (rank 0's is the one kept).
     pub fn index(&self) -> SnapshotIndex {
         SnapshotIndex(self.snapshots.clone())
     }
 
-    /// Continues a run from a checkpoint taken when `index` was this writer's: the
-    /// snapshots the run wrote after it (still on disk when the run was killed later) are
-    /// removed, and the index lists the checkpoint's again. The run then writes exactly
-    /// the files an uninterrupted run writes.
+    /// Rank 0, continuing a run from a checkpoint taken when `index` was this writer's:
+    /// the snapshots the run wrote after it (still on disk when the run was killed later)
+    /// and every file the index does not list are removed, and the index lists the
+    /// checkpoint's again. The run then writes exactly the pieces an uninterrupted run
+    /// on as many ranks writes. The other ranks must not write before this returns.
     pub fn resume(&mut self, index: SnapshotIndex) -> Result<(), OutputError> {
         self.snapshots = index.0;
-        let dir = self.dir.join("snapshots");
-        let listed: std::collections::BTreeSet<String> = self.snapshots.iter().map(|s| s.file.clone()).collect();
+        let listed: std::collections::BTreeSet<String> =
+            self.snapshots.iter().flat_map(|s| s.pieces.iter().map(|p| p.file.clone())).collect();
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| OutputError::Io { path, source }
+        };
         let prefix = format!("{}_", self.prefix);
-        if let Ok(entries) = std::fs::read_dir(&dir) {
-            for e in entries.flatten() {
-                let name = e.file_name().to_string_lossy().into_owned();
-                let ours = name.starts_with(&prefix) && (name.ends_with(".h5") || name.ends_with(".h5.tmp"));
-                if ours && !listed.contains(&format!("snapshots/{name}")) {
-                    std::fs::remove_file(e.path()).map_err(|source| OutputError::Io { path: e.path(), source })?;
+        let snapshots = self.dir.join("snapshots");
+        for e in std::fs::read_dir(&snapshots).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let path = e.path();
+            if !name.starts_with(&prefix) {
+                continue;
+            }
+            if !path.is_dir() {
+                std::fs::remove_file(&path).map_err(io(&path))?;
+                continue;
+            }
+            let mut kept = 0;
+            for piece in std::fs::read_dir(&path).map_err(io(&path))?.flatten() {
+                let file = format!("snapshots/{name}/{}", piece.file_name().to_string_lossy());
+                if listed.contains(&file) {
+                    kept += 1;
+                } else {
+                    std::fs::remove_file(piece.path()).map_err(io(&piece.path()))?;
                 }
+            }
+            if kept == 0 {
+                std::fs::remove_dir(&path).map_err(io(&path))?;
             }
         }
         let index = xdmf::index(&self.prefix, self.dim, POSITION_FIELD, &self.snapshots);
@@ -176,11 +272,12 @@ fn components(field: &FieldRef) -> Option<usize> {
     }
 }
 
-/// Stages the snapshot's root attributes, one dataset per field and the XDMF connectivity
+/// Stages the piece's root attributes, one dataset per field and the XDMF connectivity
 /// `0..vertices` (= `len`); `fields` are checked already.
 fn encode(
     step: u64,
     time: f64,
+    whose: &[(&str, u64)],
     attrs: &[(&str, f64)],
     fields: &[(&str, FieldRef)],
     len: usize,
@@ -189,6 +286,9 @@ fn encode(
     let mut b = FileBuilder::new();
     b.set_attr("time", AttrValue::F64(time));
     b.set_attr("step", AttrValue::U64(step));
+    for (name, value) in whose {
+        b.set_attr(name, AttrValue::U64(*value));
+    }
     for (name, value) in attrs {
         b.set_attr(name, AttrValue::F64(*value));
     }
@@ -299,12 +399,13 @@ mod tests {
             let fields = Fields::new(5, dim);
             let mut w = SnapshotWriter::new(&dir, "run", dim).unwrap();
             let path = w.write(42, 0.125, &[("dx", 0.01), ("h", 0.013)], &fields.refs()).unwrap();
-            assert_eq!(path, dir.join("snapshots/run_000042.h5"));
+            assert_eq!(path, dir.join("snapshots/run_000042/rank-00000.h5"));
 
             let file = File::open(&path).unwrap();
             let root = file.root().attrs().unwrap();
             assert_eq!(root["time"], AttrValue::F64(0.125));
             assert_eq!(root["step"], AttrValue::U64(42));
+            assert_eq!((&root["rank"], &root["ranks"]), (&AttrValue::U64(0), &AttrValue::U64(1)));
             assert_eq!(root["dx"], AttrValue::F64(0.01));
             assert_eq!(root["h"], AttrValue::F64(0.013));
 
@@ -334,6 +435,14 @@ mod tests {
         }
     }
 
+    /// The names in `dir`, sorted.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut names: Vec<_> =
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        names.sort();
+        names
+    }
+
     #[test]
     fn index_lists_every_step_once_in_order() {
         let dir = scratch_dir("index");
@@ -347,27 +456,79 @@ mod tests {
             x.lines().filter_map(|l| l.split(">snapshots/").nth(1)).filter(|l| l.contains(":/pos<")).collect();
         assert_eq!(
             files,
-            ["run_000000.h5:/pos</DataItem>", "run_000010.h5:/pos</DataItem>", "run_000020.h5:/pos</DataItem>"]
+            [
+                "run_000000/rank-00000.h5:/pos</DataItem>",
+                "run_000010/rank-00000.h5:/pos</DataItem>",
+                "run_000020/rank-00000.h5:/pos</DataItem>"
+            ]
         );
-        let mut names: Vec<_> = std::fs::read_dir(dir.join("snapshots"))
-            .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .collect();
-        names.sort();
-        assert_eq!(names, ["run_000000.h5", "run_000010.h5", "run_000020.h5"]);
+        assert_eq!(names(&dir.join("snapshots")), ["run_000000", "run_000010", "run_000020"]);
+        assert_eq!(names(&dir.join("snapshots/run_000010")), ["rank-00000.h5"]);
         assert!(!dir.join("run.xdmf.tmp").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
-    fn empty_snapshot_is_written() {
+    fn ranks_write_their_pieces_and_rank_0_indexes_them() {
+        let dir = scratch_dir("ranks");
+        let mut writers: Vec<_> = (0..3).map(|r| SnapshotWriter::for_rank(&dir, "run", 2, r, 3).unwrap()).collect();
+        let parts = [Fields::new(3, 2), Fields::new(0, 2), Fields::new(5, 2)];
+        let pieces: Vec<Piece> = (writers.iter_mut().zip(&parts))
+            .map(|(w, f)| w.write_piece(7, 0.5, &[("dx", 0.01)], &f.refs()).unwrap())
+            .collect();
+        let lens: Vec<usize> = pieces.iter().map(Piece::len).collect();
+        assert_eq!(lens, [3, 0, 5]);
+        assert_eq!(names(&dir.join("snapshots/run_000007")), ["rank-00000.h5", "rank-00002.h5"], "none for rank 1");
+        let piece = File::open(writers[2].piece_path(7, 2)).unwrap();
+        let attrs = piece.root().attrs().unwrap();
+        assert_eq!((&attrs["rank"], &attrs["ranks"]), (&AttrValue::U64(2), &AttrValue::U64(3)));
+        assert_eq!(piece.dataset("id").unwrap().read_u64().unwrap(), parts[2].id);
+
+        let mine = pieces[0].clone();
+        assert!(matches!(writers[0].index_step(mine.clone(), &[3, 5]), Err(OutputError::Pieces { .. })));
+        assert!(matches!(writers[0].index_step(mine.clone(), &[4, 0, 5]), Err(OutputError::Pieces { .. })));
+        assert!(!writers[0].index_path().exists(), "no index from lengths that do not fit");
+        writers[0].index_step(mine, &lens).unwrap();
+        let x = std::fs::read_to_string(writers[0].index_path()).unwrap();
+        assert!(x.contains(r#"<Grid Name="step_000007_rank_00000" GridType="Uniform">"#));
+        assert!(x.contains(r#"<Grid Name="step_000007_rank_00002" GridType="Uniform">"#));
+        assert!(x.contains(r#"NumberOfElements="5""#) && !x.contains("rank-00001"));
+        assert_eq!(writers[0].index().len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn empty_piece_writes_no_file_and_removes_an_earlier_one() {
         let dir = scratch_dir("empty");
-        let fields = Fields::new(0, 2);
         let mut w = SnapshotWriter::new(&dir, "run", 2).unwrap();
-        let path = w.write(0, 0.0, &[], &fields.refs()).unwrap();
-        let file = File::open(&path).unwrap();
-        assert_eq!(file.dataset("pos").unwrap().shape().unwrap(), [0, 2]);
-        assert_eq!(file.dataset("kind").unwrap().shape().unwrap(), [0]);
+        let path = w.write(0, 0.0, &[], &Fields::new(2, 2).refs()).unwrap();
+        assert!(path.exists());
+        let piece = w.write_piece(0, 0.0, &[], &Fields::new(0, 2).refs()).unwrap();
+        assert!(piece.is_empty());
+        assert!(!path.exists(), "an empty piece replaces the step's earlier one by nothing");
+        w.index_step(piece, &[0]).unwrap();
+        let x = std::fs::read_to_string(w.index_path()).unwrap();
+        assert!(x.contains(r#"CollectionType="Spatial""#) && !x.contains(r#"GridType="Uniform""#));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn resume_removes_what_the_index_does_not_list() {
+        let dir = scratch_dir("resume");
+        let fields = Fields::new(3, 2);
+        let mut w = SnapshotWriter::new(&dir, "run", 2).unwrap();
+        w.write(0, 0.0, &[], &fields.refs()).unwrap();
+        let index = w.index();
+        w.write(5, 0.5, &[], &fields.refs()).unwrap();
+        std::fs::write(dir.join("snapshots/run_000000/rank-00001.h5.tmp"), b"half").unwrap();
+        std::fs::write(dir.join("snapshots/run_000000/rank-00004.h5"), b"stale").unwrap();
+
+        let mut again = SnapshotWriter::new(&dir, "run", 2).unwrap();
+        again.resume(index).unwrap();
+        assert_eq!(names(&dir.join("snapshots")), ["run_000000"]);
+        assert_eq!(names(&dir.join("snapshots/run_000000")), ["rank-00000.h5"]);
+        let x = std::fs::read_to_string(again.index_path()).unwrap();
+        assert!(x.contains("run_000000/rank-00000.h5") && !x.contains("run_000005"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -402,6 +563,9 @@ mod tests {
 
         assert_eq!(std::fs::read_dir(dir.join("snapshots")).unwrap().count(), 0);
         assert!(!w.index_path().exists());
+        for reserved in ["rank", "ranks"] {
+            assert!(matches!(w.write(0, 0.0, &[(reserved, 1.0)], &two.refs()), Err(OutputError::DuplicateName(_))));
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -413,16 +577,16 @@ mod tests {
         w.write(7, 0.5, &[], &fields.refs()).unwrap();
         let index = std::fs::read(w.index_path()).unwrap();
 
-        std::fs::remove_dir_all(dir.join("snapshots")).unwrap();
+        // a file where the step's folder should be: the piece cannot be written
+        std::fs::write(dir.join("snapshots/run_000008"), b"in the way").unwrap();
         let err = w.write(8, 0.6, &[], &fields.refs()).unwrap_err();
-        assert!(err.to_string().contains("run_000008.h5"), "{err}");
+        assert!(err.to_string().contains("run_000008"), "{err}");
         assert_eq!(std::fs::read(w.index_path()).unwrap(), index);
 
-        std::fs::create_dir(dir.join("snapshots")).unwrap();
         w.write(9, 0.7, &[], &fields.refs()).unwrap();
         let x = std::fs::read_to_string(w.index_path()).unwrap();
-        assert!(x.contains("run_000007.h5") && x.contains("run_000009.h5"));
-        assert!(!x.contains("run_000008.h5"));
+        assert!(x.contains("run_000007/rank-00000.h5") && x.contains("run_000009/rank-00000.h5"));
+        assert!(!x.contains("run_000008"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -73,24 +73,143 @@ pub fn reference(name: &str) -> PathBuf {
     root().join("cases/reference").join(name)
 }
 
-/// The final snapshot's fields, as raw bits, in id order (snapshots are written in id order).
+/// One snapshot of a run read back from its files: every rank's piece
+/// (`snapshots/eisph_<step>/rank-<r>.h5`) merged and sorted by id, as a user's script
+/// would (see `benches/snapshots.py`).
+pub struct Snapshot {
+    /// The step's folder.
+    pub path: PathBuf,
+    /// The piece files read, in rank order.
+    pub pieces: Vec<PathBuf>,
+    /// The root attributes every piece carries alike (`time`, `step`, `dx`, `h`; not
+    /// `rank`) as bits, by name.
+    pub attrs: Vec<(String, u64)>,
+    pub id: Vec<u64>,
+    /// Every root dataset but `id`, by name, each value as its bits (f64 bit patterns,
+    /// u64 and u8 widened) in id order; vectors flattened, `components` values a particle.
+    pub fields: Vec<(String, usize, Vec<u64>)>,
+}
+
+impl Snapshot {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+
+    /// The values of `name` as bits (components per particle, values).
+    pub fn bits(&self, name: &str) -> (usize, &[u64]) {
+        let (_, per, v) = self.fields.iter().find(|f| f.0 == name).unwrap_or_else(|| panic!("no dataset {name}"));
+        (*per, v)
+    }
+
+    /// The f64 values of `name`.
+    pub fn f64s(&self, name: &str) -> Vec<f64> {
+        self.bits(name).1.iter().map(|b| f64::from_bits(*b)).collect()
+    }
+
+    /// The `kind` codes (0 fluid, 1 wall, 2 dummy, 3 inlet).
+    pub fn kind(&self) -> Vec<u64> {
+        self.bits("kind").1.to_vec()
+    }
+
+    /// Root attribute `name` as an f64 (`time`, `dx`, `h`).
+    pub fn attr_f64(&self, name: &str) -> f64 {
+        f64::from_bits(self.attrs.iter().find(|a| a.0 == name).unwrap_or_else(|| panic!("no attribute {name}")).1)
+    }
+}
+
+/// The piece files of a snapshot's folder, in rank order.
+pub fn pieces(step_dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(step_dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", step_dir.display()))
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "h5"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Reads the snapshot in `step_dir` ([`Snapshot`]), checking that its pieces agree: the
+/// same datasets and attributes, `ranks` alike, `rank` as the file name says, each piece
+/// in id order and no id twice.
+pub fn read_snapshot(step_dir: &Path) -> Snapshot {
+    use hdf5_pure::{AttrValue, DType};
+    let files = pieces(step_dir);
+    let mut attrs: Option<Vec<(String, u64)>> = None;
+    let mut ranks = None;
+    let mut id: Vec<u64> = Vec::new();
+    let mut fields: Vec<(String, usize, Vec<u64>)> = Vec::new();
+    for path in &files {
+        let what = path.display();
+        let f = hdf5_pure::File::open(path).unwrap_or_else(|e| panic!("{what}: {e}"));
+        let mut a: Vec<(String, u64)> = Vec::new();
+        for (name, v) in f.root().attrs().expect("attributes") {
+            match (name.as_str(), v) {
+                ("rank", AttrValue::U64(r)) => {
+                    assert_eq!(path.file_name().unwrap().to_string_lossy(), format!("rank-{r:05}.h5"), "{what}")
+                }
+                ("ranks", AttrValue::U64(n)) => assert_eq!(*ranks.get_or_insert(n), n, "{what}: ranks"),
+                (_, AttrValue::F64(x)) => a.push((name.clone(), x.to_bits())),
+                (_, AttrValue::U64(x)) => a.push((name.clone(), x)),
+                (_, other) => panic!("{what}: attribute {name} = {other:?}"),
+            }
+        }
+        a.sort();
+        assert_eq!(attrs.get_or_insert_with(|| a.clone()), &a, "{what}: the pieces' attributes differ");
+        let ids = f.dataset("id").unwrap().read_u64().unwrap();
+        assert!(ids.windows(2).all(|w| w[0] < w[1]), "{what}: piece in id order");
+        let n = ids.len();
+        assert!(n > 0, "{what}: a piece without particles");
+        id.extend(ids);
+        let mut names = f.root().datasets().unwrap();
+        names.retain(|d| d != "id");
+        names.sort();
+        if fields.is_empty() {
+            fields = names.iter().map(|d| (d.clone(), 0, Vec::new())).collect();
+        }
+        assert_eq!(fields.iter().map(|f| &f.0).collect::<Vec<_>>(), names.iter().collect::<Vec<_>>(), "{what}");
+        for (name, per, values) in fields.iter_mut() {
+            let d = f.dataset(name).unwrap();
+            let v: Vec<u64> = match d.dtype().unwrap() {
+                DType::F64 => d.read_f64().unwrap().into_iter().map(f64::to_bits).collect(),
+                DType::U64 => d.read_u64().unwrap(),
+                DType::U8 => d.read_u8().unwrap().into_iter().map(u64::from).collect(),
+                other => panic!("{what}: {name} is {other:?}"),
+            };
+            assert_eq!(v.len() % n, 0, "{what}: {name}");
+            *per = v.len() / n;
+            values.extend(v);
+        }
+    }
+    let mut order: Vec<usize> = (0..id.len()).collect();
+    order.sort_by_key(|&i| id[i]);
+    let id: Vec<u64> = order.iter().map(|&i| id[i]).collect();
+    assert!(id.windows(2).all(|w| w[0] < w[1]), "{}: an id in two pieces", step_dir.display());
+    for (_, per, values) in fields.iter_mut() {
+        let p = *per;
+        *values = order.iter().flat_map(|&i| values[i * p..(i + 1) * p].to_vec()).collect();
+    }
+    Snapshot { path: step_dir.to_path_buf(), pieces: files, attrs: attrs.unwrap_or_default(), id, fields }
+}
+
+/// The final snapshot's fields, as raw bits, in id order: every dataset (`pos`, `vel`,
+/// `p`, `rho`, `kind`, `parent`) and the root attributes (`time`, `step`, `dx`, `h`)
+/// under `@NAME`.
 pub struct State {
     pub id: Vec<u64>,
     pub bits: Vec<(String, Vec<u64>)>,
 }
 
 pub fn final_state(out: &Path) -> State {
-    let file = hdf5_pure::File::open(snapshots(out).last().expect("a snapshot")).expect("hdf5");
-    let id = file.dataset("id").unwrap().read_u64().unwrap();
-    assert!(id.windows(2).all(|w| w[0] < w[1]), "snapshot in id order");
-    let bits = ["pos", "vel", "p", "rho"]
-        .iter()
-        .map(|k| (k.to_string(), file.dataset(k).unwrap().read_f64().unwrap().into_iter().map(f64::to_bits).collect()))
-        .collect();
-    State { id, bits }
+    state_of(&read_snapshot(snapshots(out).last().expect("a snapshot")))
 }
 
-/// The fluid particles of one snapshot file: ids, positions, every field as bits (`pos`,
+fn state_of(s: &Snapshot) -> State {
+    let mut bits: Vec<(String, Vec<u64>)> = s.fields.iter().map(|(n, _, v)| (n.clone(), v.clone())).collect();
+    bits.extend(s.attrs.iter().map(|(n, v)| (format!("@{n}"), vec![*v])));
+    State { id: s.id.clone(), bits }
+}
+
+/// The fluid particles of one snapshot: ids, positions, every field as bits (`pos`,
 /// `vel`, `p`, `rho`), and whether all of them are finite.
 pub struct Fluid {
     pub id: Vec<u64>,
@@ -99,34 +218,34 @@ pub struct Fluid {
     pub finite: bool,
 }
 
-/// Reads the fluid of a 3-D snapshot (runs whose walls were made lazily hold fewer wall
-/// particles but the same fluid).
-pub fn read_fluid(file: &Path) -> Fluid {
-    let f = hdf5_pure::File::open(file).expect("hdf5");
-    let kind = f.dataset("kind").unwrap().read_u8().unwrap();
+/// Reads the fluid of a snapshot's folder (runs whose walls were made lazily hold fewer
+/// wall particles but the same fluid); `pos` is filled in 3-D only.
+pub fn read_fluid(step_dir: &Path) -> Fluid {
+    let s = read_snapshot(step_dir);
+    let kind = s.kind();
     let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
-    let all_id = f.dataset("id").unwrap().read_u64().unwrap();
-    let mut out =
-        Fluid { id: keep.iter().map(|&i| all_id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
+    let mut out = Fluid { id: keep.iter().map(|&i| s.id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
     for name in ["pos", "vel", "p", "rho"] {
-        let v = f.dataset(name).unwrap().read_f64().unwrap();
-        let per = v.len() / kind.len();
-        let mine: Vec<f64> = keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].to_vec()).collect();
-        out.finite &= mine.iter().all(|x| x.is_finite());
+        let (per, v) = s.bits(name);
+        let mine: Vec<u64> = keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].to_vec()).collect();
+        out.finite &= mine.iter().all(|x| f64::from_bits(*x).is_finite());
         if name == "pos" && per == 3 {
-            out.pos = mine.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+            out.pos = mine.chunks_exact(3).map(|c| [0, 1, 2].map(|k| f64::from_bits(c[k]))).collect();
         }
-        out.bits.push((name.to_string(), mine.into_iter().map(f64::to_bits).collect()));
+        out.bits.push((name.to_string(), mine));
     }
     out
 }
 
-/// The snapshot files of a run's output folder, in step order.
+/// The snapshot folders of a run's output folder (`snapshots/eisph_<step>`), in step order.
 pub fn snapshots(out: &Path) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> =
-        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
-    files.sort();
-    files
+    let mut steps: Vec<PathBuf> = std::fs::read_dir(out.join("snapshots"))
+        .expect("snapshots")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.is_dir())
+        .collect();
+    steps.sort();
+    steps
 }
 
 /// [`final_state`] of the fluid particles only.
@@ -185,16 +304,12 @@ pub fn count_snapshots(scene: &Scene, out: &Path) -> SnapshotCount {
             |(lo, hi): &(Vec<f64>, Vec<f64>)| (0..d).all(|k| x[k] > lo[k] + half && x[k] < hi[k] - half);
         (!in_a_tank && tanks.iter().any(|t| in_wall(x, t))) || obstacles.iter().any(inside_obstacle)
     };
-    let mut files: Vec<PathBuf> =
-        std::fs::read_dir(out.join("snapshots")).expect("snapshots").map(|e| e.expect("entry").path()).collect();
-    files.sort();
     let mut c = SnapshotCount { conserved: true, finite: true, ..Default::default() };
-    for path in &files {
-        let file = hdf5_pure::File::open(path).expect("hdf5");
-        let f64s = |name: &str| file.dataset(name).unwrap().read_f64().unwrap();
-        let kind = file.dataset("kind").unwrap().read_u64().unwrap();
-        let pos = f64s("pos");
-        c.finite &= ["pos", "vel", "p", "rho"].iter().all(|k| f64s(k).iter().all(|v| v.is_finite()));
+    for path in &snapshots(out) {
+        let snapshot = read_snapshot(path);
+        let kind = snapshot.kind();
+        let pos = snapshot.f64s("pos");
+        c.finite &= ["pos", "vel", "p", "rho"].iter().all(|k| snapshot.f64s(k).iter().all(|v| v.is_finite()));
         let fluid: Vec<&[f64]> = pos.chunks_exact(d).zip(&kind).filter(|(_, k)| **k == 0).map(|(x, _)| x).collect();
         if c.snapshots == 0 {
             c.fluid = fluid.len();
@@ -216,9 +331,8 @@ pub fn count_snapshots(scene: &Scene, out: &Path) -> SnapshotCount {
 pub fn crowded_shares(out: &Path, dim: usize, distance: f64) -> Vec<(PathBuf, f64)> {
     let mut shares = Vec::new();
     for path in snapshots(out) {
-        let file = hdf5_pure::File::open(&path).expect("hdf5");
-        let kind = file.dataset("kind").unwrap().read_u64().unwrap();
-        let pos = file.dataset("pos").unwrap().read_f64().unwrap();
+        let snapshot = read_snapshot(&path);
+        let (kind, pos) = (snapshot.kind(), snapshot.f64s("pos"));
         let fluid: Vec<&[f64]> = pos.chunks_exact(dim).zip(&kind).filter(|(_, k)| **k == 0).map(|(x, _)| x).collect();
         let cell = |x: &[f64]| -> Vec<i64> { x.iter().map(|v| (v / distance).floor() as i64).collect() };
         let mut cells: std::collections::HashMap<Vec<i64>, Vec<usize>> = std::collections::HashMap::new();
@@ -254,9 +368,8 @@ pub fn mean_fluid_density(out: &Path) -> Vec<(PathBuf, f64)> {
     snapshots(out)
         .into_iter()
         .map(|path| {
-            let file = hdf5_pure::File::open(&path).expect("hdf5");
-            let kind = file.dataset("kind").unwrap().read_u64().unwrap();
-            let rho = file.dataset("rho").unwrap().read_f64().unwrap();
+            let snapshot = read_snapshot(&path);
+            let (kind, rho) = (snapshot.kind(), snapshot.f64s("rho"));
             let fluid: Vec<f64> = rho.iter().zip(&kind).filter(|(_, k)| **k == 0).map(|(r, _)| *r).collect();
             let mean = fluid.iter().sum::<f64>() / fluid.len().max(1) as f64;
             (path, mean)
@@ -359,14 +472,25 @@ pub fn scene_file(case: &str, overrides: &[(&str, &str)]) -> TempScene {
     TempScene(path)
 }
 
-/// The bytes of every file of a run's output that a continued run must write the same:
-/// each snapshot, `gauges.csv`, the XDMF index and (lazy walls) `walls.csv`, by name.
+/// What a continued run (on any number of ranks) must write the same, by name: every
+/// snapshot's content ([`read_snapshot`]: all datasets and the root attributes, as bits by
+/// id), the XDMF index's times (each step's name, time and particle count over its
+/// pieces), and the bytes of `gauges.csv` and (lazy walls) `walls.csv`.
 pub fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<(String, Vec<u8>)> = snapshots(out)
-        .into_iter()
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
-        .collect();
-    for name in ["gauges.csv", "eisph.xdmf", "walls.csv"] {
+    let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+    for path in snapshots(out) {
+        let state = state_of(&read_snapshot(&path));
+        let mut bytes: Vec<u8> = state.id.iter().flat_map(|v| v.to_le_bytes()).collect();
+        for (name, values) in &state.bits {
+            bytes.extend(name.as_bytes());
+            bytes.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        files.push((path.file_name().unwrap().to_string_lossy().into_owned(), bytes));
+    }
+    if let Ok(xdmf) = std::fs::read_to_string(out.join("eisph.xdmf")) {
+        files.push(("eisph.xdmf times".into(), xdmf_times(&xdmf).into_bytes()));
+    }
+    for name in ["gauges.csv", "walls.csv"] {
         if let Ok(bytes) = std::fs::read(out.join(name)) {
             files.push((name.into(), bytes));
         }
@@ -374,8 +498,26 @@ pub fn outputs(out: &Path) -> Vec<(String, Vec<u8>)> {
     files
 }
 
-/// The same files with the same bytes in both outputs ([`outputs`]), snapshots and gauges
-/// among them.
+/// Of an XDMF index, one line per step: the step's grid name, its time and the particles
+/// of its pieces summed.
+pub fn xdmf_times(xdmf: &str) -> String {
+    let attr = |line: &str, key: &str| -> Option<String> {
+        Some(line.split(&format!("{key}=\"")).nth(1)?.split('"').next()?.to_string())
+    };
+    let mut lines: Vec<(String, String, usize)> = Vec::new();
+    for l in xdmf.lines() {
+        if l.contains(r#"CollectionType="Spatial""#) {
+            lines.push((attr(l, "Name").expect("step name"), String::new(), 0));
+        } else if l.contains("<Time ") {
+            lines.last_mut().expect("a time inside a step").1 = attr(l, "Value").expect("time");
+        } else if l.contains("<Topology ") {
+            lines.last_mut().expect("a piece inside a step").2 += attr(l, "NumberOfElements").unwrap().parse::<usize>().unwrap();
+        }
+    }
+    lines.iter().map(|(n, t, len)| format!("{n} {t} {len}\n")).collect()
+}
+
+/// The same content in both outputs ([`outputs`]), snapshots and gauges among them.
 pub fn assert_same_outputs(reference: &Path, other: &Path, what: &str) {
     let (a, b) = (outputs(reference), outputs(other));
     let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
