@@ -12,6 +12,11 @@
 //!   time so far, the lazy walls' made tiles, the slice grid and the balancer's history,
 //!   and each output's own state (snapshot index, gauge series, containment ids, …) by name.
 //!
+//! A restart checks every file against the manifest, reads the state, and then streams
+//! the particle files a block at a time: each rank keeps the particles of its own
+//! subdomain only ([`Loaded::read_particles`]) when the checkpoint's slice grid is kept;
+//! on another split the cut weighs every particle, so each rank reads them all once.
+//!
 //! Every file is written to `NAME.tmp`, synced and renamed ([`write_atomic`]). Rank 0
 //! writes `OUT/checkpoints/manifest.json` last, after every rank has reported its file's
 //! size and CRC-32: a checkpoint is complete when the manifest names it, and a file whose
@@ -27,7 +32,8 @@ use eisph_physics::resume::SolverState;
 use eisph_runtime::CommStats;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::Write;
+use eisph_physics::Vector;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -36,10 +42,15 @@ pub const FOLDER: &str = "checkpoints";
 const MANIFEST: &str = "manifest.json";
 const STATE: &str = "state.cbor";
 const MAGIC: &[u8; 8] = b"EISPHCK1";
-/// Manifest format; a restart refuses another.
-const FORMAT: u32 = 1;
+/// Manifest format; a restart refuses another. 2: the snapshot index lists per-rank
+/// pieces (`crate::output`).
+const FORMAT: u32 = 2;
 /// Checkpoints kept: the newest and the one before, in case the newest is damaged later.
 const KEEP: usize = 2;
+/// Bytes of a particle file's header: magic, dimension, rank, count.
+const HEADER: usize = 32;
+/// Particles a particle file is written and read by at a time.
+const BLOCK: u32 = 1 << 14;
 
 /// When a run writes a checkpoint (besides on SIGTERM/SIGINT).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -135,12 +146,51 @@ pub struct RunState {
     pub observers: BTreeMap<String, Vec<u8>>,
 }
 
-/// A checkpoint read back: every rank's particles (all of them, in file order) and rank
-/// 0's state.
+/// A checkpoint found complete (every file's size and CRC as the manifest says) with rank
+/// 0's state read; the particles stay on disk until [`Loaded::read_particles`] streams
+/// them, so that a rank keeps only its own.
 pub struct Loaded<const D: usize> {
     pub entry: Entry,
-    pub particles: Particles<D>,
     pub state: RunState,
+    /// The checkpoint's folder.
+    folder: PathBuf,
+}
+
+impl<const D: usize> Loaded<D> {
+    /// The particles of every rank's file for which `keep(position)` holds, in file order
+    /// (files by rank, each in its stored order). The files are read a block of particles
+    /// at a time: memory holds one block and the kept particles, never the others.
+    pub fn read_particles(&self, mut keep: impl FnMut(Vector<D>) -> bool) -> Result<Particles<D>, CheckpointError> {
+        let mut kept = Particles::default();
+        let mut block = Particles::<D>::with_capacity(BLOCK as usize);
+        for f in self.entry.files.iter().filter(|f| f.name != STATE) {
+            let path = self.folder.join(&f.name);
+            let read = |source| CheckpointError::Read { path: path.clone(), source };
+            let mut file = std::io::BufReader::new(std::fs::File::open(&path).map_err(read)?);
+            let mut header = [0u8; HEADER];
+            file.read_exact(&mut header).map_err(read)?;
+            let n = check_header::<D>(&header, &path)?;
+            let mut bytes = vec![0u8; BLOCK as usize * Particles::<D>::PACKED_SIZE];
+            let mut left = n;
+            while left > 0 {
+                let count = left.min(BLOCK as usize);
+                let chunk = &mut bytes[..count * Particles::<D>::PACKED_SIZE];
+                file.read_exact(chunk).map_err(read)?;
+                block.clear();
+                block.unpack_append(chunk).map_err(|e| damaged(&path, e.to_string()))?;
+                for i in 0..count {
+                    if keep(block.pos[i]) {
+                        kept.push(block.get(i));
+                    }
+                }
+                left -= count;
+            }
+            if file.read(&mut [0u8; 1]).map_err(read)? != 0 {
+                return Err(damaged(&path, format!("more bytes than the header's {n} particles")));
+            }
+        }
+        Ok(kept)
+    }
 }
 
 /// The scene as a checkpoint compares it: what `summary.json` shows, without the end time
@@ -190,7 +240,7 @@ pub fn rank_file(rank: usize) -> String {
 
 /// The particle file of a rank: header, then its `n` owned particles packed.
 pub fn encode_particles<const D: usize>(ps: &Particles<D>, n: usize, rank: usize) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(32 + n * Particles::<D>::PACKED_SIZE);
+    let mut bytes = Vec::with_capacity(HEADER + n * Particles::<D>::PACKED_SIZE);
     stream_particles(ps, n, rank, &mut bytes).expect("writing to a Vec does not fail");
     bytes
 }
@@ -207,7 +257,6 @@ fn stream_particles<const D: usize>(
     for word in [D as u64, rank as u64, n as u64] {
         w.write_all(&word.to_le_bytes())?;
     }
-    const BLOCK: u32 = 1 << 14;
     let mut buffer = Vec::with_capacity(BLOCK as usize * Particles::<D>::PACKED_SIZE);
     let mut indices = Vec::with_capacity(BLOCK as usize);
     for start in (0..n as u32).step_by(BLOCK as usize) {
@@ -257,21 +306,36 @@ impl Write for Tee<'_> {
     }
 }
 
-fn decode_particles<const D: usize>(bytes: &[u8], into: &mut Particles<D>, path: &Path) -> Result<(), CheckpointError> {
-    let damaged = |why: String| CheckpointError::Damaged { path: path.to_path_buf(), why };
-    let word = |k: usize| bytes.get(8 * k..8 * k + 8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])));
-    if bytes.get(..8) != Some(MAGIC.as_slice()) {
-        return Err(damaged("not an eisph checkpoint file".into()));
+fn damaged(path: &Path, why: String) -> CheckpointError {
+    CheckpointError::Damaged { path: path.to_path_buf(), why }
+}
+
+/// Checks a particle file's header (magic, dimension, rank, count); returns the count.
+fn check_header<const D: usize>(header: &[u8; HEADER], path: &Path) -> Result<usize, CheckpointError> {
+    let word = |k: usize| u64::from_le_bytes(header[8 * k..8 * k + 8].try_into().unwrap_or([0; 8]));
+    if &header[..8] != MAGIC.as_slice() {
+        return Err(damaged(path, "not an eisph checkpoint file".into()));
     }
-    if word(1) != Some(D as u64) {
-        return Err(damaged(format!("holds {}-D particles, the scene is {D}-D", word(1).unwrap_or(0))));
+    if word(1) != D as u64 {
+        return Err(damaged(path, format!("holds {}-D particles, the scene is {D}-D", word(1))));
     }
-    let n = word(3).ok_or_else(|| damaged("truncated header".into()))? as usize;
-    let got = into.unpack_append(&bytes[32..]).map_err(|e| damaged(e.to_string()))?;
-    if got != n {
-        return Err(damaged(format!("{got} particles where the header says {n}")));
+    Ok(word(3) as usize)
+}
+
+/// The size and CRC-32 of the file at `path`, read a buffer at a time.
+fn size_and_crc(path: &Path) -> Result<(u64, u32), CheckpointError> {
+    let read = |source| CheckpointError::Read { path: path.to_path_buf(), source };
+    let mut file = std::fs::File::open(path).map_err(read)?;
+    let (mut crc, mut size) = (crc32fast::Hasher::new(), 0u64);
+    let mut buffer = vec![0u8; 1 << 20];
+    loop {
+        let k = file.read(&mut buffer).map_err(read)?;
+        if k == 0 {
+            return Ok((size, crc.finalize()));
+        }
+        crc.update(&buffer[..k]);
+        size += k as u64;
     }
-    Ok(())
 }
 
 /// Writes `bytes` as `folder/name` (atomically, synced) and returns its manifest entry.
@@ -386,41 +450,45 @@ pub fn load<const D: usize>(out: &Path) -> Result<Loaded<D>, CheckpointError> {
     }))
 }
 
+/// Checks every file of `entry` against the manifest (streamed: no file is held in
+/// memory) and reads rank 0's state.
 fn load_entry<const D: usize>(dir: &Path, entry: &Entry) -> Result<Loaded<D>, CheckpointError> {
     let folder = dir.join(&entry.folder);
-    let mut particles = Particles::default();
     let mut state = None;
     for f in &entry.files {
         let path = folder.join(&f.name);
-        let bytes = std::fs::read(&path).map_err(|source| CheckpointError::Read { path: path.clone(), source })?;
-        if bytes.len() as u64 != f.bytes || crc32fast::hash(&bytes) != f.crc32 {
-            return Err(CheckpointError::Damaged {
-                path,
-                why: format!(
-                    "{} bytes and CRC {:08x} where the manifest says {} and {:08x}",
-                    bytes.len(),
-                    crc32fast::hash(&bytes),
-                    f.bytes,
-                    f.crc32
+        let (bytes, crc) = size_and_crc(&path)?;
+        if bytes != f.bytes || crc != f.crc32 {
+            return Err(damaged(
+                &path,
+                format!(
+                    "{bytes} bytes and CRC {crc:08x} where the manifest says {} and {:08x}",
+                    f.bytes, f.crc32
                 ),
-            });
+            ));
         }
         if f.name == STATE {
-            let s: RunState = ciborium::from_reader(bytes.as_slice())
-                .map_err(|e| CheckpointError::Damaged { path: path.clone(), why: e.to_string() })?;
+            let text = std::fs::read(&path).map_err(|source| CheckpointError::Read { path: path.clone(), source })?;
+            let s: RunState = ciborium::from_reader(text.as_slice()).map_err(|e| damaged(&path, e.to_string()))?;
             state = Some(s);
         } else {
-            decode_particles(&bytes, &mut particles, &path)?;
+            let mut header = [0u8; HEADER];
+            let read = |source| CheckpointError::Read { path: path.clone(), source };
+            std::fs::File::open(&path).and_then(|mut r| r.read_exact(&mut header)).map_err(read)?;
+            let n = check_header::<D>(&header, &path)?;
+            if bytes != (HEADER + n * Particles::<D>::PACKED_SIZE) as u64 {
+                return Err(damaged(&path, format!("{bytes} bytes do not hold the header's {n} particles")));
+            }
         }
     }
-    let state = state.ok_or_else(|| CheckpointError::Damaged { path: folder.clone(), why: format!("no {STATE}") })?;
+    let state = state.ok_or_else(|| damaged(&folder, format!("no {STATE}")))?;
     if state.dimension != D {
         return Err(CheckpointError::Mismatch {
             dir: dir.to_path_buf(),
             why: format!("it is of a {}-D run, the scene is {D}-D", state.dimension),
         });
     }
-    Ok(Loaded { entry: entry.clone(), particles, state })
+    Ok(Loaded { entry: entry.clone(), state, folder })
 }
 
 /// The name of rank 0's state file in a checkpoint.
@@ -515,9 +583,10 @@ mod tests {
         }
         let l = load::<2>(&out).unwrap();
         assert_eq!(l.entry.step, 30);
-        assert_eq!(l.particles.len(), 5);
+        let back = l.read_particles(|_| true).unwrap();
+        assert_eq!(back.len(), 5);
         for i in 0..5 {
-            let (a, b) = (l.particles.get(i), ps.get(i));
+            let (a, b) = (back.get(i), ps.get(i));
             assert_eq!(a.pos.0.map(f64::to_bits), b.pos.0.map(f64::to_bits));
             assert_eq!(a.vel.0.map(f64::to_bits), b.vel.0.map(f64::to_bits));
             assert_eq!((a.rho.to_bits(), a.p.to_bits(), a.id), (b.rho.to_bits(), b.p.to_bits(), b.id));
@@ -546,6 +615,34 @@ mod tests {
             streamed,
             FileEntry { name: rank_file(3), bytes: bytes.len() as u64, crc32: crc32fast::hash(&bytes) }
         );
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_rank_keeps_the_particles_it_asks_for_in_file_order() {
+        let out = scratch("filtered");
+        let ps = particles(40_000); // more than two blocks
+        let folder = folder_of(&out, 5);
+        let (a, b) = (ps.len() / 3, ps.len());
+        let files = vec![
+            write_particles(&folder, &ps, a, 0).unwrap(),
+            write_file(&folder, &rank_file(1), &{
+                let mut rest = Particles::default();
+                rest.extend_from(&ps, a..b);
+                encode_particles(&rest, b - a, 1)
+            })
+            .unwrap(),
+            write_file(&folder, STATE, &encode_state(&state())).unwrap(),
+        ];
+        commit(&out, Entry { folder: "step-0000000005".into(), step: 5, time_s: 0.1, ranks: 2, files }).unwrap();
+        let l = load::<2>(&out).unwrap();
+        let mine = l.read_particles(|x| x[0] >= 1000.0 && x[0] < 3000.0).unwrap();
+        let want: Vec<u64> = (10_000..30_000).collect();
+        assert_eq!(mine.id, want, "the particles of x in [1000, 3000) m, across both files, in order");
+        assert_eq!(mine.get(0).rho.to_bits(), ps.get(10_000).rho.to_bits());
+        let all = l.read_particles(|_| true).unwrap();
+        assert_eq!(all.id, ps.id, "all of them (vel holds NaN: compared by bits)");
+        assert!(all.vel.iter().zip(&ps.vel).all(|(a, b)| a.0.map(f64::to_bits) == b.0.map(f64::to_bits)));
         std::fs::remove_dir_all(&out).unwrap();
     }
 

@@ -305,10 +305,6 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             }
             None => None,
         };
-        if let Some(l) = loaded.as_mut() {
-            // the checkpoint's particles replace the initial ones
-            built.particles = std::mem::take(&mut l.particles);
-        }
         let counts = match &loaded {
             Some(l) => Counts::of(l.state.counts),
             None => Counts::of(built.particles.count_by_kind()),
@@ -326,11 +322,19 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
                 .flatten()
         });
         let same_grid = kept.is_some();
+        if let (Some(l), false) = (&loaded, same_grid) {
+            // the checkpoint's particles replace the initial ones: all of them, to cut afresh
+            built.particles = l.read_particles(|_| true)?;
+        }
         let slices = match kept {
             Some(g) => g,
             None => decompose(&built.particles, &global, split)?,
         };
-        let mine = owned_part(&built.particles, &global, &slices, rank);
+        let mine = match &loaded {
+            // streamed from the files: this rank's particles only
+            Some(l) if same_grid => l.read_particles(|x| slices.owner(global.local_coords(x)) == rank)?,
+            _ => owned_part(&built.particles, &global, &slices, rank),
+        };
         let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
         let (wall_set, mut growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);

@@ -374,7 +374,7 @@ fn an_unstable_scene_stops_with_its_diagnosis_and_no_nan_in_any_file() {
     let kept = eisph::checkpoint::load::<2>(&out).expect("the newest checkpoint reads back");
     assert!(kept.entry.step >= 20, "a checkpoint before the failure");
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    let ps = &kept.particles;
+    let ps = &kept.read_particles(|_| true).expect("its particles read back");
     assert!(ps.pos.iter().chain(&ps.vel).all(|x| finite(&x.0)) && finite(&ps.p) && finite(&ps.rho));
     std::fs::remove_dir_all(&dir).ok();
 }
