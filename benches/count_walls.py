@@ -14,11 +14,10 @@ is past a wall layer in any snapshot, the fluid count changed or a value is not 
 Needs h5py and numpy (scripts/test puts them in target/pyenv).
 """
 import math
-import os
 import sys
 import tomllib
 
-import h5py
+import snapshots  # benches/snapshots.py, the shared reader of the per-rank pieces
 import numpy as np
 
 
@@ -61,19 +60,17 @@ def main():
     thickness = math.ceil(2.0 * scene["simulation"].get("h_over_dx", 1.4) - 1e-9) * dx
     tanks = [(np.array(w["min_m"]), np.array(w["max_m"])) for w in scene.get("wall", []) if w["type"] == "tank"]
     obstacles = [(np.array(w["min_m"]), np.array(w["max_m"])) for w in scene.get("wall", []) if w["type"] == "obstacle"]
-    folder = os.path.join(out, "snapshots")
-    files = sorted(f for f in os.listdir(folder) if f.endswith(".h5"))
+    files = snapshots.steps(out)
     behind_max = through_max = over_max = 0
     behind_first = through_first = None
     deepest = 0.0
     counts = []
     finite = True
     for name in files:
-        with h5py.File(os.path.join(folder, name), "r") as f:
-            t = float(f.attrs["time"])
-            fluid = f["kind"][:] == 0
-            x = f["pos"][:][fluid]
-            finite &= all(np.isfinite(f[k][:]).all() for k in ("pos", "vel", "p", "rho"))
+        s = snapshots.read(name, fields=("kind", "pos", "vel", "p", "rho"))
+        t = float(s["attrs"]["time"])
+        x = s["pos"][s["kind"] == 0]
+        finite &= all(np.isfinite(s[k]).all() for k in ("pos", "vel", "p", "rho"))
         counts.append(len(x))
         depth, over_wall = locate(x, tanks, obstacles, thickness)
         over = int(over_wall.sum())

@@ -15,11 +15,10 @@ Measured (cases/dam_break_2d_marrone.toml with pressure.shifting = 0 and 20, DX 
 crowded 9.9 % and 6.9 %; P1 scatter 0.26 and 0.12 rho0 g H.
 """
 import csv
-import glob
 import os
 import sys
 
-import h5py
+import snapshots  # benches/snapshots.py, the shared reader of the per-rank pieces
 import numpy as np
 
 RHO0, G, H = 1000.0, 9.81, 0.6
@@ -43,13 +42,13 @@ def crowded_share(pos, dx):
 
 
 def report(out, dx):
-    files = sorted(glob.glob(os.path.join(out, "snapshots", "*.h5")))
+    files = snapshots.steps(out)
     worst, means = 0.0, []
     for n, name in enumerate(files):
-        with h5py.File(name, "r") as f:
-            kind = f["kind"][:]
-            pos = f["pos"][:].reshape(len(kind), -1)[kind == 0]
-            rho = f["rho"][:][kind == 0]
+        s = snapshots.read(name, fields=("kind", "pos", "rho"))
+        kind = s["kind"]
+        pos = s["pos"].reshape(len(kind), -1)[kind == 0]
+        rho = s["rho"][kind == 0]
         worst = max(worst, crowded_share(pos, dx))
         if n % 5 == 0:
             means.append(rho.mean() / RHO0)

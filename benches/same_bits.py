@@ -9,20 +9,17 @@ fluid bit alone but change idle boundary particles, e.g. walls made lazily).
 import os
 import sys
 
-import h5py
+import snapshots  # benches/snapshots.py, the shared reader of the per-rank pieces
 import numpy as np
 
 
 def last(out):
-    folder = os.path.join(out, "snapshots")
-    name = sorted(f for f in os.listdir(folder) if f.endswith(".h5"))[-1]
-    f = h5py.File(os.path.join(folder, name), "r")
-    order = np.argsort(f["id"][:])
-    data = {k: f[k][:][order] for k in ("id", "kind", "pos", "vel", "p", "rho")}
+    s = snapshots.read(snapshots.steps(out)[-1])
+    data = {k: s[k] for k in ("id", "kind", "pos", "vel", "p", "rho", "parent")}
     if os.environ.get("SAME_BITS_KINDS") == "fluid":
         keep = data["kind"] == 0
         data = {k: v[keep] for k, v in data.items()}
-    return int(f.attrs["step"]), data
+    return int(s["attrs"]["step"]), data
 
 
 ref_step, ref = last(sys.argv[1])

@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-import h5py
+import snapshots  # benches/snapshots.py, the shared reader of the per-rank pieces
 import numpy as np
 
 out = sys.argv[1]
@@ -29,12 +29,11 @@ rooms = {
 buildings = [(260, 310, 20, 70), (330, 370, 60, 130)]
 bad = False
 print(f"{'t [s]':>7} " + " ".join(f"{r:>22}" for r in rooms) + f" {'in building walls':>18}")
-folder = os.path.join(out, "snapshots")
-for name in sorted(f for f in os.listdir(folder) if f.endswith(".h5")):
-    f = h5py.File(os.path.join(folder, name), "r")
-    kind = f["kind"][:]
-    pos = f["pos"][:][kind == 0]
-    t = float(f.attrs["time"])
+for name in snapshots.steps(out):
+    s = snapshots.read(name, fields=("kind", "pos"))
+    kind = s["kind"]
+    pos = s["pos"][kind == 0]
+    t = float(s["attrs"]["time"])
     x, y, z = pos[:, 0], pos[:, 1], pos[:, 2]
     counts = []
     for (x0, x1, y0, y1) in rooms.values():
