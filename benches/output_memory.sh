@@ -9,9 +9,9 @@
 #
 # BEFORE_BINARY (default /work/main/target/mpi/release/eisph) is an MPI build whose
 # snapshots are gathered to rank 0 (`gather_particles`); the after binary is this tree's
-# MPI build (target/mpi). The third column, after with snapshots off, is what every rank
-# costs without output: the setup builds the whole initial state on every rank, so that
-# part grows with the total count either way; the snapshot writer's own share is the
+# MPI build (target/mpi). Each binary also runs with snapshots off: what rank 0 costs
+# without output. The setup builds the whole initial state on every rank, so that part
+# grows with the total count either way; the snapshot writer's own share is the
 # difference to it.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -38,13 +38,15 @@ scene() {  # NP SNAPSHOTS: the scene file of the series' member for NP ranks
 run() {  # LABEL NP BINARY SNAPSHOTS
     local s
     s=$(scene "$2" "$4")
-    "${MPIRUN[@]}" -np "$2" "$3" run "$s" --threads 1 --expect-ranks "$2" --steps "$STEPS" --quiet --overwrite \
-        --out "$OUT/$1-$2" >/dev/null
+    rm -rf "${OUT:?}/$1-$2"   # (an older binary may lack --overwrite)
+    "${MPIRUN[@]}" -np "$2" "$3" run "$s" --threads 1 --expect-ranks "$2" --steps "$STEPS" --quiet \
+        --out "$OUT/$1-$2" > /dev/null 2> >(grep -v "onto the particle lattice" >&2)
 }
 for np in 1 2 4; do
     run before "$np" "$BEFORE" true
+    run before-off "$np" "$BEFORE" false
     run after "$np" "$AFTER" true
-    run off "$np" "$AFTER" false
+    run after-off "$np" "$AFTER" false
 done
 
 python3 - "$OUT" <<'PY'
@@ -53,12 +55,13 @@ out = sys.argv[1]
 def s(label, np):
     return json.load(open(os.path.join(out, f"{label}-{np}", "summary.json")))
 mib = lambda b: b / 2**20
-print(f"{'ranks':>5} {'particles':>10} {'per rank':>9} {'snapshots':>9} | rank 0 peak RSS [MiB]: "
-      f"{'gathered':>9} {'pieces':>9} {'no output':>9} | over no output: {'gathered':>9} {'pieces':>9}")
+print("rank 0 peak resident memory [MiB] (summary.json peak_memory_bytes), a snapshot after every step")
+print(f"{'ranks':>5} {'particles':>10} {'per rank':>9} {'snapshots':>9} | {'gathered':>9} {'off':>9} {'+output':>9} | "
+      f"{'pieces':>9} {'off':>9} {'+output':>9}")
 for np in (1, 2, 4):
-    b, a, o = s("before", np), s("after", np), s("off", np)
+    b, bo, a, ao = (s(label, np) for label in ("before", "before-off", "after", "after-off"))
     n = a["particles"]["total"]
-    pb, pa, po = (mib(x["peak_memory_bytes"]) for x in (b, a, o))
-    print(f"{np:>5} {n:>10} {n // np:>9} {a['snapshots']:>9} | {'':>22} {pb:>9.1f} {pa:>9.1f} {po:>9.1f} | "
-          f"{'':>15} {pb - po:>9.1f} {pa - po:>9.1f}")
+    pb, pbo, pa, pao = (mib(x["peak_memory_bytes"]) for x in (b, bo, a, ao))
+    print(f"{np:>5} {n:>10} {n // np:>9} {a['snapshots']:>9} | {pb:>9.1f} {pbo:>9.1f} {pb - pbo:>9.1f} | "
+          f"{pa:>9.1f} {pao:>9.1f} {pa - pao:>9.1f}")
 PY

@@ -27,12 +27,12 @@
 use crate::balance::BalancerState;
 use crate::output::{OutputError, write_atomic, write_atomic_with};
 use eisph_physics::Particles;
+use eisph_physics::Vector;
 use eisph_physics::inflow::InflowTally;
 use eisph_physics::resume::SolverState;
 use eisph_runtime::CommStats;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use eisph_physics::Vector;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -461,10 +461,7 @@ fn load_entry<const D: usize>(dir: &Path, entry: &Entry) -> Result<Loaded<D>, Ch
         if bytes != f.bytes || crc != f.crc32 {
             return Err(damaged(
                 &path,
-                format!(
-                    "{bytes} bytes and CRC {crc:08x} where the manifest says {} and {:08x}",
-                    f.bytes, f.crc32
-                ),
+                format!("{bytes} bytes and CRC {crc:08x} where the manifest says {} and {:08x}", f.bytes, f.crc32),
             ));
         }
         if f.name == STATE {

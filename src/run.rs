@@ -361,19 +361,18 @@ impl Snapshots {
         let (solver, comm) = run.parts();
         let piece = w.write_piece(step, time, &self.attrs, &owned_by_id(solver).fields());
         let len = piece.as_ref().map_or(u64::MAX, |p| p.len() as u64);
-        if let Some(parts) = comm.gather(len.to_le_bytes().to_vec())? {
+        let gathered = comm.gather(len.to_le_bytes().to_vec())?;
+        let mine = piece?;
+        if let Some(parts) = gathered {
             let lens: Vec<u64> = parts
                 .iter()
                 .map(|b| b.as_slice().try_into().map(u64::from_le_bytes))
                 .collect::<Result<_, _>>()
                 .map_err(|_| RunError::Invariant("snapshot: a piece length is not 8 bytes".into()))?;
-            if let Ok(mine) = &piece
-                && lens.iter().all(|&n| n != u64::MAX)
-            {
-                w.index_step(mine.clone(), &lens.iter().map(|&n| n as usize).collect::<Vec<_>>())?;
+            if lens.iter().all(|&n| n != u64::MAX) {
+                w.index_step(mine, &lens.iter().map(|&n| n as usize).collect::<Vec<_>>())?;
             }
         }
-        piece?;
         self.written += 1;
         Ok(())
     }

@@ -180,7 +180,8 @@ fn check_index(out: &Path, ranks: usize) -> Vec<Vec<(usize, usize)>> {
                 .collect();
             names.push(pos);
             names.sort();
-            let mut fields: Vec<String> = eisph_physics::Particles::<2>::FIELD_NAMES.iter().map(|s| s.to_string()).collect();
+            let mut fields: Vec<String> =
+                eisph_physics::Particles::<2>::FIELD_NAMES.iter().map(|s| s.to_string()).collect();
             fields.sort();
             assert_eq!(names, fields, "every field of the piece, once");
             pieces.push((rank, len));

@@ -203,7 +203,8 @@ mod tests {
         let x = index("run", 3, "pos", &[snapshot(8, 0.5, &[4, 0, 9], 3)]);
         let step = x.split(r#"<Grid Name="step_000008" GridType="Collection" CollectionType="Spatial">"#).nth(1);
         let step = step.expect("the step's spatial collection");
-        let grids: Vec<&str> = step.match_indices(r#"<Grid Name="step_000008_rank_"#).map(|(i, _)| &step[i..]).collect();
+        let grids: Vec<&str> =
+            step.match_indices(r#"<Grid Name="step_000008_rank_"#).map(|(i, _)| &step[i..]).collect();
         assert_eq!(grids.len(), 2, "rank 1 holds nothing and has no piece");
         assert!(grids[0].starts_with(r#"<Grid Name="step_000008_rank_00000""#));
         assert!(grids[1].starts_with(r#"<Grid Name="step_000008_rank_00002""#));

@@ -224,7 +224,8 @@ pub fn read_fluid(step_dir: &Path) -> Fluid {
     let s = read_snapshot(step_dir);
     let kind = s.kind();
     let keep: Vec<usize> = (0..kind.len()).filter(|&i| kind[i] == 0).collect();
-    let mut out = Fluid { id: keep.iter().map(|&i| s.id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
+    let mut out =
+        Fluid { id: keep.iter().map(|&i| s.id[i]).collect(), pos: Vec::new(), bits: Vec::new(), finite: true };
     for name in ["pos", "vel", "p", "rho"] {
         let (per, v) = s.bits(name);
         let mine: Vec<u64> = keep.iter().flat_map(|&i| v[i * per..(i + 1) * per].to_vec()).collect();
@@ -511,7 +512,8 @@ pub fn xdmf_times(xdmf: &str) -> String {
         } else if l.contains("<Time ") {
             lines.last_mut().expect("a time inside a step").1 = attr(l, "Value").expect("time");
         } else if l.contains("<Topology ") {
-            lines.last_mut().expect("a piece inside a step").2 += attr(l, "NumberOfElements").unwrap().parse::<usize>().unwrap();
+            lines.last_mut().expect("a piece inside a step").2 +=
+                attr(l, "NumberOfElements").unwrap().parse::<usize>().unwrap();
         }
     }
     lines.iter().map(|(n, t, len)| format!("{n} {t} {len}\n")).collect()
