@@ -24,15 +24,13 @@ CARGO_TARGET_DIR=target/mpi cargo build --release --quiet --features eisph/mpi,e
 AFTER=target/mpi/release/eisph
 MPIRUN=(mpirun --allow-run-as-root --oversubscribe --bind-to none)
 
-SCENES=()
-trap 'rm -f "${SCENES[@]}"' EXIT
+trap 'rm -f cases/.output-memory-*-$$.toml' EXIT
 scene() {  # NP SNAPSHOTS: the scene file of the series' member for NP ranks
     local dx path
     dx=$(python3 -c "print(0.0073 / $1 ** (1 / 3))")
     path=cases/.output-memory-$1-$2-$$.toml
     sed -e "s/^dx_m = .*/dx_m = $dx/" -e "s/^output_interval_s = .*/output_interval_s = 1.0e-6/" \
         -e "s/^snapshots = .*/snapshots = $2/" cases/dam_break_3d.toml > "$path"
-    SCENES+=("$path")
     echo "$path"
 }
 run() {  # LABEL NP BINARY SNAPSHOTS
