@@ -18,6 +18,7 @@ pub mod preflight;
 pub mod pressure_error;
 pub mod reference;
 pub mod run;
+pub mod scale;
 pub mod scene;
 pub mod setup;
 pub mod signals;

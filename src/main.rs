@@ -173,6 +173,54 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Strong or weak scaling over ranks × threads (child runs of this executable), a cost
+    /// model fitted to it and its projection to 100 M particles: scale.csv, scale.md,
+    /// scaling.png, projection.md.
+    Scale {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Rank counts, e.g. 1,2,4 (must include 1).
+        #[arg(long, default_value = "1,2")]
+        ranks: String,
+        /// Threads per rank, e.g. 1,2 (must include 1).
+        #[arg(long, default_value = "1")]
+        threads: String,
+        /// Launch the runs and the ping-pong under mpirun (`EISPH_MPIRUN` overrides the
+        /// launcher; this eisph must be built with feature `mpi`).
+        #[arg(long)]
+        mpi: bool,
+        /// Weak scaling: dx scaled by (ranks × threads)^(-1/dimension).
+        #[arg(long)]
+        weak: bool,
+        /// Steps of each run.
+        #[arg(long, default_value_t = 100)]
+        steps: u64,
+        /// Runs of each pair; the median time per step is kept.
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+        /// Base particle spacing [m] (default: the scene's).
+        #[arg(long, value_name = "M")]
+        dx: Option<f64>,
+        /// Output folder (default: out/<scene name>-scale).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an earlier study in --out.
+        #[arg(long)]
+        overwrite: bool,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Ping-pong between ranks 0 and 1 (two in-process ranks, or the MPI world under
+    /// mpirun): latency, bandwidth and packing cost as JSON on stdout.
+    #[command(hide = true)]
+    Pingpong {
+        /// Message sizes [bytes].
+        #[arg(long, value_delimiter = ',')]
+        sizes: Option<Vec<usize>>,
+        #[arg(long, default_value_t = 20)]
+        repeats: usize,
+    },
     /// Print particle counts, memory estimate, Δt and step count, then exit.
     Check {
         /// Scene file (TOML).
@@ -209,6 +257,7 @@ fn main() -> ExitCode {
                 || e.downcast_ref::<preflight::Refusal>().is_some()
                 || e.downcast_ref::<eisph::study::StudyError>().is_some_and(|e| e.bad_input())
                 || e.downcast_ref::<eisph::stress::StressError>().is_some_and(|e| e.bad_input())
+                || e.downcast_ref::<eisph::scale::ScaleError>().is_some_and(|e| e.bad_input())
                 || matches!(
                     e.downcast_ref::<RunError>(),
                     Some(RunError::Setup(_) | RunError::Options(_) | RunError::Decomposition(_))
@@ -492,6 +541,55 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 say!("{s}");
             }
             say!("stress.csv in {} ({} rank(s))", out.display(), report.ranks);
+            Ok(())
+        }
+        Command::Scale { scene, ranks, threads, mpi, weak, steps, repeats, dx, out, overwrite, quiet } => {
+            let opts = eisph::scale::ScaleOptions {
+                ranks: eisph::scale::parse_counts("--ranks", &ranks)?,
+                threads: eisph::scale::parse_counts("--threads", &threads)?,
+                out: out.unwrap_or_else(|| eisph::scale::default_out(&scene)),
+                scene,
+                mpi,
+                weak,
+                steps,
+                repeats,
+                overwrite,
+                dx,
+                progress: !quiet,
+            };
+            let study = eisph::scale::scale(&opts)?;
+            for r in &study.rows {
+                say!(
+                    "{:6} {:>9} particles {:9.3} ms/step  speed-up {:5.2}  efficiency {:5.1} %  model {:9.3} ms ({:+.1} %{})",
+                    r.label,
+                    r.figures.particles,
+                    r.figures.s_per_step * 1e3,
+                    r.speedup,
+                    100.0 * r.efficiency,
+                    r.model.total() * 1e3,
+                    100.0 * r.model_error,
+                    if r.fitted { ", fitted" } else { "" }
+                );
+            }
+            for c in &study.projection.cases {
+                say!(
+                    "seed run, {}: {:.3} s per step, {:.0} s per simulated second",
+                    c.name,
+                    c.s_per_step,
+                    c.s_per_simulated_s
+                );
+            }
+            say!("scale.csv, scale.md, scaling.png and projection.md in {}", opts.out.display());
+            Ok(())
+        }
+        Command::Pingpong { sizes, repeats } => {
+            let sizes = sizes.unwrap_or_else(|| eisph::scale::pingpong::DEFAULT_SIZES.to_vec());
+            if sizes.is_empty() || repeats == 0 {
+                return Err(check::CheckError::new("--sizes/--repeats", "need at least one size and one repeat").into());
+            }
+            if let Some(p) = eisph::scale::pingpong::run(&sizes, repeats)? {
+                say!("{}", serde_json::to_string(&p)?);
+            }
             Ok(())
         }
         Command::Check { scene, dx } => {

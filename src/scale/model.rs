@@ -1,0 +1,235 @@
+//! The cost model of one step: the time of the slowest rank, from what it holds and sends.
+//!
+//! For a rank with N owned particles, T threads, M messages and B bytes per step, of which
+//! N_m particles migrated, on a world of R ranks sharing C cores:
+//!
+//!   t_step = t_compute + t_halo + t_migration + t_collective
+//!   t_compute    = c_p N s / (T e(T)),   e(T) = e₂^log₂T,   s = max(1, R T / C)
+//!   t_halo       = M λ + (B − B_m) (1/β + c_b)
+//!   t_migration  = B_m (1/β + c_b),   B_m = N_m P
+//!   t_collective = 2 ⌈log₂R⌉ λ K
+//!
+//! c_p is the cost of one particle-step on one thread [s] and e₂ the efficiency a doubling
+//! of threads keeps, both fitted to measured one-rank runs ([`Model::fit`]); s is the
+//! slow-down of more busy threads than cores. λ (latency), β (bandwidth) and c_b (packing
+//! and unpacking per byte) are the harness's own ping-pong figures
+//! ([`super::pingpong`]). P is the size of a packed particle, and K the reductions of a
+//! step (each a gather to rank 0 and a broadcast back, a tree of ⌈log₂R⌉ levels under
+//! MPI). Particle counts, messages and bytes are inputs: they are counted in the runs
+//! (summary.json), not timed, so a prediction of a multi-rank run from one-rank fits uses
+//! none of the multi-rank run's timings.
+
+use serde::Serialize;
+
+/// Reductions over ranks per step: the time-step extremes (`Solver`'s `max`), the sums of
+/// the step statistics and the driver's fault flags.
+pub const REDUCTIONS_PER_STEP: f64 = 3.0;
+
+/// What a rank holds and sends per step, and how long the step took when measured.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Point {
+    pub ranks: usize,
+    pub threads: usize,
+    /// Cores the run's threads share (the machine's, or a node's).
+    pub cores: usize,
+    /// Owned particles of the fullest rank.
+    pub max_owned: f64,
+    /// Point-to-point messages and bytes per step of the busiest rank.
+    pub messages_per_step: f64,
+    pub bytes_per_step: f64,
+    /// Particles the busiest rank sent and received by migration per step.
+    pub migrated_per_step: f64,
+    /// Measured wall time per step [s] (0 for a projection).
+    pub s_per_step: f64,
+}
+
+/// The network and packing figures of the ping-pong.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Network {
+    /// One-way time of a small message [s].
+    pub latency_s: f64,
+    /// Large-message rate [bytes/s]; `None`: no copy (in-process).
+    pub bandwidth_bytes_per_s: Option<f64>,
+    /// Packing plus unpacking [s per byte].
+    pub pack_s_per_byte: f64,
+    /// Bytes of one packed particle (P).
+    pub particle_bytes: f64,
+}
+
+impl Network {
+    /// Wire and packing time of `bytes` [s].
+    fn bytes_s(&self, bytes: f64) -> f64 {
+        bytes * (self.bandwidth_bytes_per_s.map_or(0.0, |b| 1.0 / b) + self.pack_s_per_byte)
+    }
+}
+
+/// A step's predicted time by part [s].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Breakdown {
+    pub compute: f64,
+    pub halo: f64,
+    pub migration: f64,
+    pub collective: f64,
+}
+
+impl Breakdown {
+    pub fn total(&self) -> f64 {
+        self.compute + self.halo + self.migration + self.collective
+    }
+}
+
+/// The fitted coefficients and the network they are combined with.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Model {
+    /// c_p: one particle-step on one thread [s].
+    pub particle_s: f64,
+    /// e₂: the share of a thread doubling's ideal speed-up that is kept.
+    pub thread_efficiency_per_doubling: f64,
+    pub network: Network,
+    /// How many measured points each coefficient was fitted to.
+    pub fitted_on: usize,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ModelError {
+    #[error("the cost model needs a measured 1 rank × 1 thread run to fit the cost per particle")]
+    NoBaseline,
+    #[error("a fitted point has no particles or no time ({0:?})")]
+    Empty(Point),
+}
+
+/// Slow-down of `ranks` × `threads` busy threads on `cores` cores.
+fn oversubscription(p: &Point) -> f64 {
+    ((p.ranks * p.threads) as f64 / p.cores.max(1) as f64).max(1.0)
+}
+
+impl Model {
+    /// Fits c_p to the one-rank one-thread points (least squares through the origin of
+    /// t = c_p N) and e₂ to the one-rank multi-thread points (geometric mean of each
+    /// point's e₂); e₂ = 1 when there are none. Points of more ranks are not used.
+    pub fn fit(points: &[Point], network: Network) -> Result<Model, ModelError> {
+        let fitted: Vec<&Point> = points.iter().filter(|p| p.ranks == 1).collect();
+        if let Some(p) = fitted.iter().find(|p| !(p.max_owned > 0.0 && p.s_per_step > 0.0)) {
+            return Err(ModelError::Empty((*p).clone()));
+        }
+        let serial: Vec<&&Point> = fitted.iter().filter(|p| p.threads == 1).collect();
+        if serial.is_empty() {
+            return Err(ModelError::NoBaseline);
+        }
+        let num: f64 = serial.iter().map(|p| p.s_per_step * p.max_owned).sum();
+        let den: f64 = serial.iter().map(|p| p.max_owned * p.max_owned).sum();
+        let particle_s = num / den;
+        // s = c_p N o / (T e₂^log₂T)  ⇒  log₂ e₂ = log₂(c_p N o / (T s)) / log₂ T
+        let logs: Vec<f64> = fitted
+            .iter()
+            .filter(|p| p.threads > 1)
+            .map(|p| {
+                let t = p.threads as f64;
+                (particle_s * p.max_owned * oversubscription(p) / (t * p.s_per_step)).log2() / t.log2()
+            })
+            .collect();
+        let e2 = if logs.is_empty() { 1.0 } else { (logs.iter().sum::<f64>() / logs.len() as f64).exp2() };
+        Ok(Model { particle_s, thread_efficiency_per_doubling: e2, network, fitted_on: fitted.len() })
+    }
+
+    /// Thread efficiency e(T) at `threads`.
+    pub fn thread_efficiency(&self, threads: usize) -> f64 {
+        self.thread_efficiency_per_doubling.powf((threads.max(1) as f64).log2())
+    }
+
+    /// The predicted step of `p` by part.
+    pub fn predict(&self, p: &Point) -> Breakdown {
+        let net = &self.network;
+        let t = p.threads.max(1) as f64;
+        let compute = self.particle_s * p.max_owned * oversubscription(p) / (t * self.thread_efficiency(p.threads));
+        if p.ranks <= 1 {
+            return Breakdown { compute, ..Breakdown::default() };
+        }
+        let migrated_bytes = (p.migrated_per_step * net.particle_bytes).min(p.bytes_per_step);
+        let levels = (p.ranks as f64).log2().ceil();
+        Breakdown {
+            compute,
+            halo: p.messages_per_step * net.latency_s + net.bytes_s(p.bytes_per_step - migrated_bytes),
+            migration: net.bytes_s(migrated_bytes),
+            collective: 2.0 * levels * net.latency_s * REDUCTIONS_PER_STEP,
+        }
+    }
+
+    /// |predicted − measured| / measured of a measured point.
+    pub fn error(&self, p: &Point) -> f64 {
+        (self.predict(p).total() - p.s_per_step).abs() / p.s_per_step
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn net() -> Network {
+        Network { latency_s: 2e-6, bandwidth_bytes_per_s: Some(5e9), pack_s_per_byte: 1e-10, particle_bytes: 80.0 }
+    }
+
+    fn point(ranks: usize, threads: usize, owned: f64) -> Point {
+        Point {
+            ranks,
+            threads,
+            cores: 8,
+            max_owned: owned,
+            messages_per_step: if ranks > 1 { 20.0 } else { 0.0 },
+            bytes_per_step: if ranks > 1 { 4e5 } else { 0.0 },
+            migrated_per_step: if ranks > 1 { 10.0 } else { 0.0 },
+            s_per_step: 0.0,
+        }
+    }
+
+    /// Points timed by a known model, then fitted: the coefficients come back, and so do
+    /// the times of the points of more ranks the fit did not see.
+    #[test]
+    fn fit_recovers_the_coefficients_of_synthetic_runs() {
+        let truth = Model { particle_s: 1.5e-6, thread_efficiency_per_doubling: 0.93, network: net(), fitted_on: 0 };
+        let mut pts = vec![point(1, 1, 1e5), point(1, 1, 2e5), point(1, 2, 1e5), point(1, 4, 1e5), point(2, 2, 6e4)];
+        pts.push(Point { cores: 2, ..point(2, 4, 5e4) });
+        for p in &mut pts {
+            p.s_per_step = truth.predict(p).total();
+        }
+        let fit = Model::fit(&pts, net()).expect("fit");
+        assert!((fit.particle_s / truth.particle_s - 1.0).abs() < 1e-12, "{fit:?}");
+        assert!((fit.thread_efficiency_per_doubling - 0.93).abs() < 1e-12, "{fit:?}");
+        assert_eq!(fit.fitted_on, 4);
+        for p in &pts {
+            assert!(fit.error(p) < 1e-12, "{p:?}: {}", fit.error(p));
+        }
+        // the parts of a two-rank step, by hand
+        let b = fit.predict(&pts[4]);
+        let bytes = |n: f64| n * (1.0 / 5e9 + 1e-10);
+        assert!((b.halo - (20.0 * 2e-6 + bytes(4e5 - 800.0))).abs() < 1e-15, "{b:?}");
+        assert!((b.migration - bytes(800.0)).abs() < 1e-15);
+        assert!((b.collective - 2.0 * 2e-6 * REDUCTIONS_PER_STEP).abs() < 1e-15);
+        // four threads of two ranks on two cores run at half speed
+        let b = fit.predict(&pts[5]);
+        let ideal = 1.5e-6 * 5e4 / (4.0 * 0.93f64.powi(2));
+        assert!((b.compute / ideal - 4.0).abs() < 1e-9, "{b:?}");
+    }
+
+    #[test]
+    fn noisy_serial_runs_fit_by_least_squares() {
+        let mut pts = vec![point(1, 1, 1e5), point(1, 1, 3e5)];
+        pts[0].s_per_step = 0.11;
+        pts[1].s_per_step = 0.29;
+        let fit = Model::fit(&pts, net()).expect("fit");
+        // Σ t N / Σ N² = (0.11e5 + 0.87e5) / 10e10
+        assert!((fit.particle_s - 0.98e5 / 10e10).abs() < 1e-18);
+        assert_eq!(fit.thread_efficiency_per_doubling, 1.0);
+    }
+
+    #[test]
+    fn a_fit_needs_the_serial_run() {
+        let mut p = point(1, 2, 1e5);
+        p.s_per_step = 0.1;
+        assert_eq!(Model::fit(&[p], net()), Err(ModelError::NoBaseline));
+        let mut q = point(2, 1, 1e5);
+        q.s_per_step = 0.1;
+        assert_eq!(Model::fit(&[q], net()), Err(ModelError::NoBaseline));
+        assert!(matches!(Model::fit(&[point(1, 1, 1e5)], net()), Err(ModelError::Empty(_))));
+    }
+}
