@@ -281,7 +281,7 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
         ranks: r,
         threads: t,
         cores: machine_cores,
-        max_owned: f.max_owned,
+        load: f.work / r as f64,
         messages_per_step: f.rank_messages_per_step,
         bytes_per_step: f.rank_bytes_per_step,
         migrated_per_step: f.rank_migrated_per_step.unwrap_or(0.0),

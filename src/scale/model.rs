@@ -1,16 +1,21 @@
 //! The cost model of one step: the time of the slowest rank, from what it holds and sends.
 //!
-//! For a rank with N owned particles, T threads, M messages and B bytes per step, of which
-//! N_m particles migrated, on a world of R ranks sharing C cores:
+//! For a rank with work W, T threads, M messages and B bytes per step, of which N_m
+//! particles migrated, on a world of R ranks sharing C cores:
 //!
 //!   t_step = t_compute + t_halo + t_migration + t_collective
-//!   t_compute    = c_p N s / (T e(T)),   e(T) = e₂^log₂T,   s = max(1, R T / C)
+//!   t_compute    = c_p W s / (T e(T)),   e(T) = e₂^log₂T,   s = max(1, R T / C)
 //!   t_halo       = M λ + (B − B_m) (1/β + c_b)
 //!   t_migration  = B_m (1/β + c_b),   B_m = N_m P
 //!   t_collective = 2 ⌈log₂R⌉ λ K
 //!
-//! c_p is the cost of one particle-step on one thread [s] and e₂ the efficiency a doubling
-//! of threads keeps, both fitted to measured one-rank runs ([`Model::fit`]); s is the
+//! W counts particles by stage class in fluid-particle equivalents, W = Σ_k w_k N_k with the
+//! weights the initial split uses ([`eisph_ranks::work_weight`]: a fluid particle's three
+//! neighbour passes and its list 1, a wet wall particle's lighter passes 0.78, dummies and
+//! dry walls 0.01), and a rank's share of it is W/R: the split balances these weights and
+//! the balancer the measured times. c_p is the cost of one fluid-particle-step on one
+//! thread [s] and e₂ the efficiency a doubling of threads keeps, both fitted to measured
+//! one-rank runs ([`Model::fit`]); s is the
 //! slow-down of more busy threads than cores. λ (latency), β (bandwidth) and c_b (packing
 //! and unpacking per byte) are the harness's own ping-pong figures
 //! ([`super::pingpong`]). P is the size of a packed particle, and K the reductions of a
@@ -32,8 +37,8 @@ pub struct Point {
     pub threads: usize,
     /// Cores the run's threads share (the machine's, or a node's).
     pub cores: usize,
-    /// Owned particles of the fullest rank.
-    pub max_owned: f64,
+    /// Work of the slowest rank: its particles in fluid-particle equivalents (W/R).
+    pub load: f64,
     /// Point-to-point messages and bytes per step of the busiest rank.
     pub messages_per_step: f64,
     pub bytes_per_step: f64,
@@ -81,7 +86,7 @@ impl Breakdown {
 /// The fitted coefficients and the network they are combined with.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Model {
-    /// c_p: one particle-step on one thread [s].
+    /// c_p: one fluid-particle-step on one thread [s].
     pub particle_s: f64,
     /// e₂: the share of a thread doubling's ideal speed-up that is kept.
     pub thread_efficiency_per_doubling: f64,
@@ -94,7 +99,7 @@ pub struct Model {
 pub enum ModelError {
     #[error("the cost model needs a measured 1 rank × 1 thread run to fit the cost per particle")]
     NoBaseline,
-    #[error("a fitted point has no particles or no time ({0:?})")]
+    #[error("a fitted point has no work or no time ({0:?})")]
     Empty(Point),
 }
 
@@ -105,27 +110,27 @@ fn oversubscription(p: &Point) -> f64 {
 
 impl Model {
     /// Fits c_p to the one-rank one-thread points (least squares through the origin of
-    /// t = c_p N) and e₂ to the one-rank multi-thread points (geometric mean of each
+    /// t = c_p W) and e₂ to the one-rank multi-thread points (geometric mean of each
     /// point's e₂); e₂ = 1 when there are none. Points of more ranks are not used.
     pub fn fit(points: &[Point], network: Network) -> Result<Model, ModelError> {
         let fitted: Vec<&Point> = points.iter().filter(|p| p.ranks == 1).collect();
-        if let Some(p) = fitted.iter().find(|p| !(p.max_owned > 0.0 && p.s_per_step > 0.0)) {
+        if let Some(p) = fitted.iter().find(|p| !(p.load > 0.0 && p.s_per_step > 0.0)) {
             return Err(ModelError::Empty((*p).clone()));
         }
         let serial: Vec<&&Point> = fitted.iter().filter(|p| p.threads == 1).collect();
         if serial.is_empty() {
             return Err(ModelError::NoBaseline);
         }
-        let num: f64 = serial.iter().map(|p| p.s_per_step * p.max_owned).sum();
-        let den: f64 = serial.iter().map(|p| p.max_owned * p.max_owned).sum();
+        let num: f64 = serial.iter().map(|p| p.s_per_step * p.load).sum();
+        let den: f64 = serial.iter().map(|p| p.load * p.load).sum();
         let particle_s = num / den;
-        // s = c_p N o / (T e₂^log₂T)  ⇒  log₂ e₂ = log₂(c_p N o / (T s)) / log₂ T
+        // s = c_p W o / (T e₂^log₂T)  ⇒  log₂ e₂ = log₂(c_p W o / (T s)) / log₂ T
         let logs: Vec<f64> = fitted
             .iter()
             .filter(|p| p.threads > 1)
             .map(|p| {
                 let t = p.threads as f64;
-                (particle_s * p.max_owned * oversubscription(p) / (t * p.s_per_step)).log2() / t.log2()
+                (particle_s * p.load * oversubscription(p) / (t * p.s_per_step)).log2() / t.log2()
             })
             .collect();
         let e2 = if logs.is_empty() { 1.0 } else { (logs.iter().sum::<f64>() / logs.len() as f64).exp2() };
@@ -141,7 +146,7 @@ impl Model {
     pub fn predict(&self, p: &Point) -> Breakdown {
         let net = &self.network;
         let t = p.threads.max(1) as f64;
-        let compute = self.particle_s * p.max_owned * oversubscription(p) / (t * self.thread_efficiency(p.threads));
+        let compute = self.particle_s * p.load * oversubscription(p) / (t * self.thread_efficiency(p.threads));
         if p.ranks <= 1 {
             return Breakdown { compute, ..Breakdown::default() };
         }
@@ -169,12 +174,12 @@ mod tests {
         Network { latency_s: 2e-6, bandwidth_bytes_per_s: Some(5e9), pack_s_per_byte: 1e-10, particle_bytes: 80.0 }
     }
 
-    fn point(ranks: usize, threads: usize, owned: f64) -> Point {
+    fn point(ranks: usize, threads: usize, load: f64) -> Point {
         Point {
             ranks,
             threads,
             cores: 8,
-            max_owned: owned,
+            load,
             messages_per_step: if ranks > 1 { 20.0 } else { 0.0 },
             bytes_per_step: if ranks > 1 { 4e5 } else { 0.0 },
             migrated_per_step: if ranks > 1 { 10.0 } else { 0.0 },

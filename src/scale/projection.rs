@@ -9,6 +9,9 @@
 //!   over the plan (N / area per m² of plan, over the whole depth);
 //! - nodes of 2 × 32 cores, 2 ranks per node of 32 threads each; InfiniBand HDR between
 //!   nodes, 1.5 µs latency and 12 GB/s per link (the measured packing cost per byte kept);
+//! - 50 M of the particles are fluid; the rest are boundary particles, one wall particle to
+//!   two dummies (three layers, the surface one solved), all near water (made only where it
+//!   arrives), so the work per rank is [`super::runs::work`] of those counts over the ranks;
 //! - the per-particle cost, thread efficiency per doubling, bytes per halo particle,
 //!   messages per neighbour and memory per particle are this study's measurements (of its
 //!   scene on this machine), the thread efficiency extrapolated from its measured
@@ -23,6 +26,8 @@ use serde::Serialize;
 /// The seed's run.
 pub const PARTICLES: f64 = 100e6;
 pub const PARTICLES_AT_START: f64 = 53e6;
+/// Fluid particles (assumed: the growth from 53 M to 100 M is walls).
+pub const FLUID: f64 = 50e6;
 pub const SUBDOMAINS: usize = 100;
 pub const NODES: usize = 50;
 pub const CORES_PER_NODE: usize = 64;
@@ -44,6 +49,8 @@ pub const UNBALANCED: f64 = 2.0;
 pub struct Case {
     pub name: String,
     pub owned_per_rank: f64,
+    /// The slowest rank's work in fluid-particle equivalents.
+    pub load_per_rank: f64,
     pub halo_per_rank: f64,
     pub messages_per_step: f64,
     pub bytes_per_step: f64,
@@ -97,13 +104,15 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
     let seed = Model { network, ..model.clone() };
     let case = |name: &str, particles: f64, slowest: f64| {
         let owned = particles / SUBDOMAINS as f64 * slowest;
+        let boundary = (particles - FLUID).max(0.0);
+        let load = super::runs::work(FLUID, boundary / 3.0, 2.0 * boundary / 3.0) / SUBDOMAINS as f64 * slowest;
         let per_m2 = particles / (PLAN_M[0] * PLAN_M[1]);
         let halo = per_m2 * halo_area;
         let p = Point {
             ranks: SUBDOMAINS,
             threads,
             cores: SUBDOMAINS * threads,
-            max_owned: owned,
+            load,
             messages_per_step: NEIGHBOURS * messages_per_neighbour,
             bytes_per_step: halo * bytes_per_halo,
             migrated_per_step: 0.0,
@@ -113,6 +122,7 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
         Case {
             name: name.to_string(),
             owned_per_rank: owned,
+            load_per_rank: load,
             halo_per_rank: halo,
             messages_per_step: p.messages_per_step,
             bytes_per_step: p.bytes_per_step,
@@ -153,9 +163,12 @@ mod tests {
         assert_eq!(p.threads_per_rank, 32);
         assert!((p.thread_efficiency - 0.9f64.powi(5)).abs() < 1e-12);
         let [full, start, unbalanced] = &p.cases[..] else { panic!("three cases") };
-        // compute: 1e6 particles × 1 µs over 32 threads at 0.9⁵
-        assert!((full.model.compute - 1.0 / (32.0 * 0.9f64.powi(5))).abs() < 1e-9, "{full:?}");
-        assert!((start.model.compute / full.model.compute - 0.53).abs() < 1e-9);
+        // compute: 0.5 M fluid, 166 667 wet walls, 333 333 dummies per rank, 1 µs per
+        // fluid-particle-step over 32 threads at 0.9⁵
+        let load = 0.5e6 + 0.78 * 1e6 / 6.0 + 0.01 * 1e6 / 3.0;
+        assert!((full.load_per_rank - load).abs() < 1e-6, "{full:?}");
+        assert!((full.model.compute - load * 1e-6 / (32.0 * 0.9f64.powi(5))).abs() < 1e-9, "{full:?}");
+        assert!((start.load_per_rank - (0.5e6 + 0.78 * 1e4 + 0.01 * 2e4)).abs() < 1e-6, "{start:?}");
         assert!((unbalanced.model.compute / full.model.compute - 2.0).abs() < 1e-9);
         // the halo of a 32.6 m × 53.7 m subdomain 0.78 m thick, over 1 M owned
         let rc = 0.78;

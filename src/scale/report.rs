@@ -138,7 +138,7 @@ pub fn markdown(study: &Study) -> String {
     let m = &study.model;
     let _ = writeln!(
         s,
-        "Model fitted to {} one-rank run(s): {:.4} µs per particle-step on one thread, thread efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
+        "Model fitted to {} one-rank run(s): {:.4} µs per fluid-particle-step on one thread, thread efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
         m.fitted_on,
         m.particle_s * 1e6,
         m.thread_efficiency_per_doubling,
@@ -171,15 +171,16 @@ pub fn projection(study: &Study) -> String {
     );
     let _ = writeln!(
         s,
-        "| case | owned per rank | halo per rank | compute ms | halo ms | collectives ms | ms per step | s per simulated s | memory per node |"
+        "| case | owned per rank | work per rank | halo per rank | compute ms | halo ms | collectives ms | ms per step | s per simulated s | memory per node |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for c in &p.cases {
         let _ = writeln!(
             s,
-            "| {} | {:.0} | {:.0} | {} | {} | {} | {} | {:.1} | {} |",
+            "| {} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {} | {:.1} | {} |",
             c.name,
             c.owned_per_rank,
+            c.load_per_rank,
             c.halo_per_rank,
             ms(c.model.compute),
             ms(c.model.halo + c.model.migration),
@@ -220,7 +221,7 @@ pub fn projection(study: &Study) -> String {
             study.model.network.pack_s_per_byte * 1e9
         ),
         format!(
-            "Compute: {:.4} µs per particle-step on one core of this machine for this scene; thread efficiency {:.3} per doubling extrapolated to {} threads ({:.2}).",
+            "Compute: {:.4} µs per fluid-particle-step on one core of this machine for this scene; thread efficiency {:.3} per doubling extrapolated to {} threads ({:.2}).",
             study.model.particle_s * 1e6,
             study.model.thread_efficiency_per_doubling,
             p.threads_per_rank,
@@ -229,6 +230,12 @@ pub fn projection(study: &Study) -> String {
         format!(
             "Memory: {} per particle (owned and halo), two ranks per node.",
             p.memory_per_particle_bytes.map_or("unknown".into(), |b| format!("{b:.0} bytes"))
+        ),
+        format!(
+            "Particles: {} M fluid (assumed); the boundary particles one wall to two dummies, all wet; work per rank in fluid-particle equivalents (wet wall {:.2}, dummy {:.2}).",
+            seed::FLUID * 1e-6,
+            super::runs::work(0.0, 1.0, 0.0),
+            super::runs::work(0.0, 0.0, 1.0)
         ),
         "Expanding grid: at the start 53 M particles (walls made only where the water arrives), the compute and memory of the slowest rank scale with its particles; the halo with the particles over the plan.".to_string(),
         format!(

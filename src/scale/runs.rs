@@ -129,6 +129,8 @@ pub struct RunFigures {
     pub us_per_particle_step: f64,
     /// Owned particles of the fullest rank (at the end, or the mean over the run).
     pub max_owned: f64,
+    /// The run's work in fluid-particle equivalents ([`work`]).
+    pub work: f64,
     /// All ranks' point-to-point messages and bytes per step.
     pub messages_per_step: f64,
     pub bytes_per_step: f64,
@@ -147,6 +149,15 @@ pub struct RunFigures {
     pub memory_per_particle: Option<Vec<(String, f64)>>,
     /// Peak resident memory of rank 0's process per particle [bytes].
     pub peak_memory_per_particle: Option<f64>,
+}
+
+/// Particles in fluid-particle equivalents, by the weights of the initial split
+/// ([`eisph_ranks::work_weight`], full neighbourhoods): fluid, wet wall particles, and the
+/// particles no stage works on (dummies, dry walls, inlet buffers).
+pub fn work(fluid: f64, wet_walls: f64, passive: f64) -> f64 {
+    use eisph_physics::Kind;
+    let w = |k| eisph_ranks::work_weight(k, 1.0, false);
+    fluid * w(Kind::Fluid) + wet_walls.max(0.0) * w(Kind::Wall) + passive * w(Kind::Dummy)
 }
 
 fn f64_at(v: &Value, path: &[&str]) -> Option<f64> {
@@ -186,6 +197,9 @@ impl RunFigures {
         let max_owned = max_of(per_rank.iter().copied(), "owned_mean")
             .or_else(|| counts.iter().copied().reduce(f64::max))
             .unwrap_or(particles as f64 / ranks.max(1) as f64);
+        let kind = |k: &str| f64_at(v, &["particles", k]).unwrap_or(0.0);
+        let idle = f64_at(v, &["walls", "idle_at_end"]).unwrap_or(0.0);
+        let work = work(kind("fluid"), kind("wall") - idle, idle + kind("dummy") + kind("inlet"));
         let messages_per_step = par.get("messages_per_step")?.as_f64()?;
         let bytes_per_step = par.get("bytes_per_step")?.as_f64()?;
         let share = ranks.max(1) as f64;
@@ -217,6 +231,7 @@ impl RunFigures {
             s_per_step: (wall_s - checkpoint_s).max(0.0) / steps.max(1) as f64,
             us_per_particle_step: v.get("us_per_particle_step")?.as_f64()?,
             max_owned,
+            work,
             messages_per_step,
             bytes_per_step,
             rank_messages_per_step: max_of(per_rank.iter().copied(), "messages_per_step")
@@ -249,7 +264,8 @@ mod tests {
     fn summary(per_rank: bool) -> Value {
         let mut v = serde_json::json!({
             "dimension": 2, "steps": 10, "wall_time_s": 1.5, "checkpoint_seconds": 0.5,
-            "us_per_particle_step": 2.0, "particles": {"total": 1000},
+            "us_per_particle_step": 2.0, "particles": {"fluid": 500, "wall": 200, "dummy": 300, "total": 1000},
+            "walls": {"idle_at_end": 50},
             "peak_memory_per_particle_bytes": 3000.0,
             "options": {"simulation": {"dx_m": 0.01, "h_over_dx": 1.4}},
             "parallel": {"backend": "in-process", "ranks": 2, "threads_per_rank": 1,
@@ -278,6 +294,7 @@ mod tests {
         assert_eq!((f.ranks, f.threads, f.steps, f.particles), (2, 1, 10, 1000));
         assert_eq!(f.s_per_step, 0.1);
         assert_eq!(f.max_owned, 600.0);
+        assert!((f.work - (500.0 + 150.0 * 0.78 + 350.0 * 0.01)).abs() < 1e-9, "{}", f.work);
         assert_eq!((f.rank_messages_per_step, f.rank_bytes_per_step), (10.0, 4000.0));
         assert_eq!((f.max_halo, f.split, f.rank_migrated_per_step), (None, None, None));
         assert_eq!(f.bytes_per_particle(), Some(3000.0));
