@@ -1,6 +1,7 @@
-//! `eisph scale` end to end on a tiny strong study (dam_break_2d, 1 and 2 in-process ranks,
-//! 10 steps): scale.csv's columns and rows, speed-up and efficiency against the 1 × 1 row,
-//! finite model columns with the one-rank row marked fitted, a PNG that decodes with
+//! `eisph scale` end to end on a tiny strong study (dam_break_2d, 1, 2 and 3 in-process
+//! ranks, 10 steps): scale.csv's columns and rows, speed-up and efficiency against the 1 × 1
+//! row, finite model columns with the 1 × 1 and 2 × 1 rows marked fitted and the 3 × 1 row
+//! not, a PNG that decodes with
 //! series drawn, projection.md with figures; and bad lists of counts refused with exit
 //! code 2. Timing decides nothing here: the figures are checked for their relations only.
 //! Under `--features mpi` the same study with `--mpi` says it ran on MPI.
@@ -50,7 +51,7 @@ fn num(row: &[(String, String)], name: &str) -> f64 {
 fn check_study(out: &Path, backend: &str) {
     let rows = table(out);
     let labels: Vec<&str> = rows.iter().map(|r| cell(r, "label")).collect();
-    assert_eq!(labels, ["1x1", "2x1"]);
+    assert_eq!(labels, ["1x1", "2x1", "3x1"]);
     for r in &rows {
         assert_eq!(cell(r, "backend"), backend);
         assert_eq!(num(r, "steps"), 10.0);
@@ -63,13 +64,16 @@ fn check_study(out: &Path, backend: &str) {
             assert!(num(r, c).is_finite(), "{c}: {}", cell(r, c));
         }
         assert!(num(r, "model_s_per_step") > 0.0);
-        assert_eq!(cell(r, "fitted"), if num(r, "ranks") == 1.0 { "true" } else { "false" });
+        let fitted = num(r, "ranks") <= 2.0;
+        assert_eq!(cell(r, "fitted"), if fitted { "true" } else { "false" });
     }
     assert_eq!(num(&rows[0], "speedup"), 1.0);
     // one rank sends nothing; two exchange halos
     assert_eq!(num(&rows[0], "bytes_per_step"), 0.0);
-    assert!(num(&rows[1], "bytes_per_step") > 0.0 && num(&rows[1], "messages_per_step") > 0.0);
-    assert_eq!(num(&rows[0], "particles"), num(&rows[1], "particles"), "strong scaling keeps the scene");
+    for r in &rows[1..] {
+        assert!(num(r, "bytes_per_step") > 0.0 && num(r, "messages_per_step") > 0.0);
+        assert_eq!(num(&rows[0], "particles"), num(r, "particles"), "strong scaling keeps the scene");
+    }
     let problems = common::plot_problems(&out.join("scaling.png"), 200);
     assert!(problems.is_empty(), "scaling.png: {problems:?}");
     let md = std::fs::read_to_string(out.join("scale.md")).expect("scale.md");
@@ -83,7 +87,9 @@ fn check_study(out: &Path, backend: &str) {
     let figures: Vec<f64> = row.split('|').filter_map(|c| c.trim().parse::<f64>().ok()).collect();
     assert!(figures.len() >= 6 && figures.iter().all(|f| f.is_finite() && *f > 0.0), "{row}");
     assert!(projection.contains("InfiniBand") && projection.contains("GiB"), "{projection}");
-    assert!(out.join("runs/1x1-1/summary.json").is_file() && out.join("runs/2x1-1/summary.json").is_file());
+    for label in labels {
+        assert!(out.join(format!("runs/{label}-1/summary.json")).is_file(), "{label}");
+    }
 }
 
 #[test]
@@ -93,7 +99,7 @@ fn a_tiny_strong_study_writes_its_table_plot_and_projection() {
         "scale",
         "cases/dam_break_2d.toml",
         "--ranks",
-        "1,2",
+        "1,2,3",
         "--threads",
         "1",
         "--steps",
@@ -105,7 +111,7 @@ fn a_tiny_strong_study_writes_its_table_plot_and_projection() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     check_study(&out, "in-process");
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("2x1") && stdout.contains("seed run"), "{stdout}");
+    assert!(stdout.contains("3x1") && stdout.contains("seed run"), "{stdout}");
     // no scene files left beside the case
     let left: Vec<_> = std::fs::read_dir(common::root().join("cases"))
         .unwrap()
@@ -147,7 +153,7 @@ fn a_tiny_study_under_mpirun_runs_on_mpi() {
         "cases/dam_break_2d.toml",
         "--mpi",
         "--ranks",
-        "1,2",
+        "1,2,3",
         "--steps",
         "10",
         "--quiet",

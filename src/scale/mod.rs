@@ -14,7 +14,7 @@
 //!
 //! First a ping-pong on two ranks of the same backend measures latency, bandwidth and the
 //! packing cost ([`pingpong`]); the cost model ([`model`]) is fitted to the one-rank runs
-//! and predicts the others, its error on each in `scale.csv`; [`projection`] applies it to
+//! and the two-rank one-thread run, and predicts the others, its error on each in `scale.csv`; [`projection`] applies it to
 //! 100 M particles on 100 subdomains. Written into `--out`: `scale.csv`, `scale.md`,
 //! `scale.json` (ping-pong, model, runs), `scaling.png`, `projection.md`, and `runs/`.
 
@@ -104,7 +104,7 @@ pub struct Row {
     pub point: Point,
     pub model: model::Breakdown,
     pub model_error: f64,
-    /// Whether the model was fitted to this row (one-rank runs).
+    /// Whether the model was fitted to this row ([`model::fits_on`]: 1 × T and 2 × 1).
     pub fitted: bool,
 }
 
@@ -279,6 +279,7 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
     };
     let point = |r: usize, t: usize, f: &RunFigures| Point {
         ranks: r,
+        ranks_per_node: r,
         threads: t,
         cores: machine_cores,
         load: f.work / r as f64,
@@ -312,7 +313,7 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
                 cores: r * t,
                 model_error: (predicted.total() - tn) / tn,
                 model: predicted,
-                fitted: r == 1,
+                fitted: model::fits_on(&point),
                 figures,
                 repeats_s,
                 speedup,

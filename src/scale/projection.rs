@@ -15,7 +15,8 @@
 //! - the per-particle cost, thread efficiency per doubling, bytes per halo particle,
 //!   messages per neighbour and memory per particle are this study's measurements (of its
 //!   scene on this machine), the thread efficiency extrapolated from its measured
-//!   doublings to 32 threads;
+//!   doublings to 32 threads, the measured efficiency of two ranks sharing a machine applied
+//!   once (two ranks share a node);
 //! - the balancer keeps the slowest rank at the mean; without it the slowest rank holds
 //!   twice the mean (the water covers part of the plan only).
 
@@ -110,8 +111,9 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
         let halo = per_m2 * halo_area;
         let p = Point {
             ranks: SUBDOMAINS,
+            ranks_per_node,
             threads,
-            cores: SUBDOMAINS * threads,
+            cores: CORES_PER_NODE,
             load,
             messages_per_step: NEIGHBOURS * messages_per_neighbour,
             bytes_per_step: halo * bytes_per_halo,
@@ -158,16 +160,22 @@ mod tests {
     fn the_seed_projection_scales_with_particles_per_rank() {
         let network =
             Network { latency_s: 1e-5, bandwidth_bytes_per_s: None, pack_s_per_byte: 1e-10, particle_bytes: 81.0 };
-        let model = Model { particle_s: 1e-6, thread_efficiency_per_doubling: 0.9, network, fitted_on: 1 };
+        let model = Model {
+            particle_s: 1e-6,
+            thread_efficiency_per_doubling: 0.9,
+            rank_efficiency_per_doubling: 0.8,
+            network,
+            fitted_on: 1,
+        };
         let p = project(&model, &[], 1.3);
         assert_eq!(p.threads_per_rank, 32);
         assert!((p.thread_efficiency - 0.9f64.powi(5)).abs() < 1e-12);
         let [full, start, unbalanced] = &p.cases[..] else { panic!("three cases") };
         // compute: 0.5 M fluid, 166 667 wet walls, 333 333 dummies per rank, 1 µs per
-        // fluid-particle-step over 32 threads at 0.9⁵
+        // fluid-particle-step over 32 threads at 0.9⁵, two ranks sharing a node at 0.8
         let load = 0.5e6 + 0.78 * 1e6 / 6.0 + 0.01 * 1e6 / 3.0;
         assert!((full.load_per_rank - load).abs() < 1e-6, "{full:?}");
-        assert!((full.model.compute - load * 1e-6 / (32.0 * 0.9f64.powi(5))).abs() < 1e-9, "{full:?}");
+        assert!((full.model.compute - load * 1e-6 / (32.0 * 0.9f64.powi(5) * 0.8)).abs() < 1e-9, "{full:?}");
         assert!((start.load_per_rank - (0.5e6 + 0.78 * 1e4 + 0.01 * 2e4)).abs() < 1e-6, "{start:?}");
         assert!((unbalanced.model.compute / full.model.compute - 2.0).abs() < 1e-9);
         // the halo of a 32.6 m × 53.7 m subdomain 0.78 m thick, over 1 M owned

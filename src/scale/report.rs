@@ -138,10 +138,11 @@ pub fn markdown(study: &Study) -> String {
     let m = &study.model;
     let _ = writeln!(
         s,
-        "Model fitted to {} one-rank run(s): {:.4} µs per fluid-particle-step on one thread, thread efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
+        "Model fitted to {} run(s) of 1 × T and 2 × 1: {:.4} µs per fluid-particle-step on one thread, thread efficiency {:.3} and rank efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
         m.fitted_on,
         m.particle_s * 1e6,
         m.thread_efficiency_per_doubling,
+        m.rank_efficiency_per_doubling,
         study.machine_cores,
         study.worst_unfitted_error().map_or("none (no such run)".into(), |e| format!("{:.1} %", 100.0 * e.abs()))
     );
@@ -221,11 +222,12 @@ pub fn projection(study: &Study) -> String {
             study.model.network.pack_s_per_byte * 1e9
         ),
         format!(
-            "Compute: {:.4} µs per fluid-particle-step on one core of this machine for this scene; thread efficiency {:.3} per doubling extrapolated to {} threads ({:.2}).",
+            "Compute: {:.4} µs per fluid-particle-step on one core of this machine for this scene; thread efficiency {:.3} per doubling extrapolated to {} threads ({:.2}); two ranks sharing a node keep {:.3} (measured as 2 × 1 here).",
             study.model.particle_s * 1e6,
             study.model.thread_efficiency_per_doubling,
             p.threads_per_rank,
-            p.thread_efficiency
+            p.thread_efficiency,
+            study.model.rank_efficiency_per_doubling
         ),
         format!(
             "Memory: {} per particle (owned and halo), two ranks per node.",
