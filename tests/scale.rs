@@ -1,9 +1,9 @@
 //! `eisph scale` end to end on a tiny strong study (dam_break_2d, 1, 2 and 3 in-process
 //! ranks, 10 steps): scale.csv's columns and rows, speed-up and efficiency against the 1 × 1
 //! row, finite model columns with the 1 × 1 and 2 × 1 rows marked fitted and the 3 × 1 row
-//! not, a PNG that decodes with
-//! series drawn, projection.md with figures; and bad lists of counts refused with exit
-//! code 2. Timing decides nothing here: the figures are checked for their relations only.
+//! not, the step split and halo share of summary.json's accounting read, a PNG that
+//! decodes with series drawn, projection.md with figures; and bad lists of counts refused
+//! with exit code 2. Timing decides nothing here: the figures are checked for their relations only.
 //! Under `--features mpi` the same study with `--mpi` says it ran on MPI.
 
 mod common;
@@ -70,7 +70,16 @@ fn check_study(out: &Path, backend: &str) {
     assert_eq!(num(&rows[0], "speedup"), 1.0);
     // one rank sends nothing; two exchange halos
     assert_eq!(num(&rows[0], "bytes_per_step"), 0.0);
+    // the step split and halo share come from summary.json's per-rank accounting
+    for r in &rows {
+        for c in ["compute_s", "halo_wait_s", "migration_s", "balance_s", "halo_over_owned"] {
+            assert!(num(r, c) >= 0.0, "{c}: {}", cell(r, c));
+        }
+        assert!(num(r, "compute_s") > 0.0);
+    }
+    assert_eq!(num(&rows[0], "halo_over_owned"), 0.0);
     for r in &rows[1..] {
+        assert!(num(r, "halo_over_owned") > 0.0);
         assert!(num(r, "bytes_per_step") > 0.0 && num(r, "messages_per_step") > 0.0);
         assert_eq!(num(&rows[0], "particles"), num(r, "particles"), "strong scaling keeps the scene");
     }
