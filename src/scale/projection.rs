@@ -17,6 +17,8 @@
 //!   scene on this machine), the thread efficiency extrapolated from its measured
 //!   doublings to 32 threads, the measured efficiency of two ranks sharing a machine applied
 //!   once (two ranks share a node);
+//! - at set-up every rank builds the whole initial state (53 M particles, their fields
+//!   only) before it keeps its own: that transient is reported beside the steady memory;
 //! - the balancer keeps the slowest rank at the mean; without it the slowest rank holds
 //!   twice the mean (the water covers part of the plan only).
 
@@ -59,6 +61,10 @@ pub struct Case {
     pub s_per_step: f64,
     pub s_per_simulated_s: f64,
     pub memory_per_node_bytes: Option<f64>,
+    /// Memory per node held for a moment while the run is set up, besides the rank's own
+    /// particles: every rank builds the fields of the whole initial state
+    /// ([`crate::setup::build`]) before it keeps its subdomain's particles.
+    pub setup_memory_per_node_bytes: Option<f64>,
 }
 
 /// The projection and the measured figures it used.
@@ -74,6 +80,9 @@ pub struct Projection {
     pub bytes_per_halo_measured: bool,
     pub messages_per_neighbour: f64,
     pub memory_per_particle_bytes: Option<f64>,
+    /// Bytes per particle of the particle fields alone (what the set-up holds of every
+    /// particle of the scene, on every rank), from the same measurement.
+    pub field_bytes_per_particle: Option<f64>,
     pub cases: Vec<Case>,
 }
 
@@ -98,6 +107,7 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
         })
         .unwrap_or(20.0);
     let memory = rows.iter().filter(|r| r.figures.ranks == 1).find_map(|r| r.figures.bytes_per_particle());
+    let fields = rows.iter().filter(|r| r.figures.ranks == 1).find_map(|r| r.figures.field_bytes_per_particle());
     // one subdomain's plan and the particles per m² of plan
     let (w, l) = (PLAN_M[0] / SPLIT[0] as f64, PLAN_M[1] / SPLIT[1] as f64);
     let halo_area = 2.0 * (w + l) * rc + 4.0 * rc * rc;
@@ -132,6 +142,7 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
             s_per_step: b.total(),
             s_per_simulated_s: b.total() / DT_S,
             memory_per_node_bytes: memory.map(|m| ranks_per_node as f64 * (owned + halo) * m),
+            setup_memory_per_node_bytes: fields.map(|f| ranks_per_node as f64 * PARTICLES_AT_START * f),
         }
     };
     let halo_over_owned = (PARTICLES / (PLAN_M[0] * PLAN_M[1])) * halo_area / (PARTICLES / SUBDOMAINS as f64);
@@ -144,6 +155,7 @@ pub fn project(model: &Model, rows: &[Row], h_over_dx: f64) -> Projection {
         bytes_per_halo_measured: measured_halo.is_some(),
         messages_per_neighbour,
         memory_per_particle_bytes: memory,
+        field_bytes_per_particle: fields,
         cases: vec![
             case("100 M particles, balanced (slowest rank = mean)", PARTICLES, 1.0),
             case("53 M at the start: expanding grid, walls not yet made", PARTICLES_AT_START, 1.0),

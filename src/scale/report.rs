@@ -172,13 +172,13 @@ pub fn projection(study: &Study) -> String {
     );
     let _ = writeln!(
         s,
-        "| case | owned per rank | work per rank | halo per rank | compute ms | halo ms | collectives ms | ms per step | s per simulated s | memory per node |"
+        "| case | owned per rank | work per rank | halo per rank | compute ms | halo ms | collectives ms | ms per step | s per simulated s | memory per node | set-up transient per node |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for c in &p.cases {
         let _ = writeln!(
             s,
-            "| {} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {} | {:.1} | {} |",
+            "| {} | {:.0} | {:.0} | {:.0} | {} | {} | {} | {} | {:.1} | {} | {} |",
             c.name,
             c.owned_per_rank,
             c.load_per_rank,
@@ -188,7 +188,8 @@ pub fn projection(study: &Study) -> String {
             ms(c.model.collective),
             ms(c.s_per_step),
             c.s_per_simulated_s,
-            c.memory_per_node_bytes.map_or("unknown".into(), |b| format!("{:.2} GiB", b / (1u64 << 30) as f64)),
+            gib(c.memory_per_node_bytes),
+            gib(c.setup_memory_per_node_bytes),
         );
     }
     let _ = writeln!(s, "\nAssumptions:\n");
@@ -230,8 +231,10 @@ pub fn projection(study: &Study) -> String {
             study.model.rank_efficiency_per_doubling
         ),
         format!(
-            "Memory: {} per particle (owned and halo), two ranks per node.",
-            p.memory_per_particle_bytes.map_or("unknown".into(), |b| format!("{b:.0} bytes"))
+            "Memory: {} per particle (owned and halo), two ranks per node. At set-up every rank first builds the whole initial state ({} M particles, their fields at {} per particle) and then keeps its own: the set-up column is that transient, held once at the start besides the rank's own particles; a set-up that builds each rank's region only would remove it.",
+            p.memory_per_particle_bytes.map_or("unknown".into(), |b| format!("{b:.0} bytes")),
+            seed::PARTICLES_AT_START * 1e-6,
+            p.field_bytes_per_particle.map_or("unknown".into(), |b| format!("{b:.0} bytes"))
         ),
         format!(
             "Particles: {} M fluid (assumed); the boundary particles one wall to two dummies, all wet; work per rank in fluid-particle equivalents (wet wall {:.2}, dummy {:.2}).",
@@ -319,4 +322,9 @@ fn plot(path: &Path, study: &Study) -> Result<(), ScaleError> {
     }
     write_panels(path, &[speed, eff, split])?;
     Ok(())
+}
+
+/// `bytes` in GiB, or "unknown".
+fn gib(bytes: Option<f64>) -> String {
+    bytes.map_or("unknown".into(), |b| format!("{:.2} GiB", b / (1u64 << 30) as f64))
 }

@@ -249,6 +249,15 @@ impl RunFigures {
 
     /// Memory per particle [bytes]: the accounted total, else rank 0's peak over the
     /// particles (an upper bound: the executable and buffers count too).
+    /// Bytes per stored particle of the particle fields alone (`pos`, `vel`, `rho`, `p`,
+    /// `id`, `parent`, `kind`: the entries of the accounting that are no structure).
+    pub fn field_bytes_per_particle(&self) -> Option<f64> {
+        const FIELDS: [&str; 7] = ["pos", "vel", "rho", "p", "id", "parent", "kind"];
+        let m = self.memory_per_particle.as_ref()?;
+        let sum: f64 = m.iter().filter(|(k, _)| FIELDS.contains(&k.as_str())).map(|p| p.1).sum();
+        (sum > 0.0).then_some(sum)
+    }
+
     pub fn bytes_per_particle(&self) -> Option<f64> {
         self.memory_per_particle
             .as_ref()
