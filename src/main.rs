@@ -204,6 +204,10 @@ enum Command {
         /// Output folder (default: out/<scene name>-scale).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Predict every run with the model of the study in DIR (its scale.json) instead
+        /// of fitting one here, e.g. a weak study against a strong study's model.
+        #[arg(long, value_name = "DIR")]
+        model_from: Option<PathBuf>,
         /// Replace an earlier study in --out.
         #[arg(long)]
         overwrite: bool,
@@ -543,7 +547,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             say!("stress.csv in {} ({} rank(s))", out.display(), report.ranks);
             Ok(())
         }
-        Command::Scale { scene, ranks, threads, mpi, weak, steps, repeats, dx, out, overwrite, quiet } => {
+        Command::Scale { scene, ranks, threads, mpi, weak, steps, repeats, dx, out, model_from, overwrite, quiet } => {
             let opts = eisph::scale::ScaleOptions {
                 ranks: eisph::scale::parse_counts("--ranks", &ranks)?,
                 threads: eisph::scale::parse_counts("--threads", &threads)?,
@@ -555,6 +559,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                 repeats,
                 overwrite,
                 dx,
+                model_from,
                 progress: !quiet,
             };
             let study = eisph::scale::scale(&opts)?;

@@ -131,7 +131,30 @@ fn a_tiny_strong_study_writes_its_table_plot_and_projection() {
     // a second study in the same folder needs --overwrite
     let again = eisph(&["scale", "cases/dam_break_2d.toml", "--steps", "1", "--quiet", "--out", out.to_str().unwrap()]);
     assert_eq!(again.status.code(), Some(2), "{}", String::from_utf8_lossy(&again.stderr));
+    // a weak study predicted by this one's model: no row is fitted, every error is a prediction
+    let weak = scratch("weak");
+    let (o_out, w_out) = (out.to_str().unwrap(), weak.to_str().unwrap());
+    let args = ["scale", "cases/dam_break_2d.toml", "--ranks", "1,2", "--steps", "10", "--weak", "--quiet"];
+    let w = eisph(&[&args[..], &["--model-from", o_out, "--out", w_out]].concat());
+    assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
+    let rows = table(&weak);
+    assert_eq!(rows.len(), 2);
+    let (n1, n2) = (num(&rows[0], "particles"), num(&rows[1], "particles"));
+    assert!(n2 > 1.6 * n1, "weak: dx scaled so particles grow with the cores ({n1} → {n2})");
+    for r in &rows {
+        assert_eq!(cell(r, "fitted"), "false", "{r:?}");
+        assert!(num(r, "model_error").is_finite() && num(r, "model_s_per_step") > 0.0, "{r:?}");
+    }
+    let strong: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scale.json")).unwrap()).unwrap();
+    let taken: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(weak.join("scale.json")).unwrap()).unwrap();
+    assert_eq!(strong["model"], taken["model"], "the strong study's model, not a new fit");
+    let missing = eisph(&[&args[..], &["--model-from", "no/such/study", "--out", w_out, "--overwrite"]].concat());
+    assert_eq!(missing.status.code(), Some(2), "{}", String::from_utf8_lossy(&missing.stderr));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("--model-from"));
     std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&weak).ok();
 }
 
 #[test]

@@ -71,6 +71,10 @@ pub struct ScaleOptions {
     pub overwrite: bool,
     /// Base particle spacing [m] (default: the scene's).
     pub dx: Option<f64>,
+    /// Predict every run with the model of the study in this folder (its `scale.json`)
+    /// instead of fitting one: a weak study, or another backend, checked against a
+    /// model fitted elsewhere.
+    pub model_from: Option<PathBuf>,
     pub progress: bool,
 }
 
@@ -118,14 +122,20 @@ pub struct Study {
     pub machine_cores: usize,
     pub pingpong: PingPong,
     pub model: Model,
+    /// The study whose model this one took (`--model-from`); `None` when fitted here.
+    pub model_from: Option<String>,
     pub rows: Vec<Row>,
     pub projection: projection::Projection,
 }
 
 impl Study {
-    /// The largest |model error| over the rows the model was not fitted to.
+    /// The model error of largest magnitude over the rows the model was not fitted to.
     pub fn worst_unfitted_error(&self) -> Option<f64> {
-        self.rows.iter().filter(|r| !r.fitted).map(|r| r.model_error).reduce(f64::max)
+        self.rows
+            .iter()
+            .filter(|r| !r.fitted)
+            .map(|r| r.model_error)
+            .reduce(|a, b| if b.abs() > a.abs() { b } else { a })
     }
 }
 
@@ -202,6 +212,7 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
             "this eisph is built without MPI: build it with `cargo build --release --features eisph/mpi`".into(),
         ));
     }
+    let given_model = opts.model_from.as_deref().map(read_model).transpose()?;
     let text = Scene::read(&opts.scene)?;
     let base = Scene::parse(&text, &opts.scene)?;
     let dim = base.simulation.dimension;
@@ -289,7 +300,10 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
         s_per_step: f.s_per_step,
     };
     let points: Vec<Point> = measured.iter().map(|(_, r, t, f, _)| point(*r, *t, f)).collect();
-    let model = Model::fit(&points, network)?;
+    let model = match &given_model {
+        Some(m) => m.clone(),
+        None => Model::fit(&points, network)?,
+    };
     let (t1, n1) = measured
         .iter()
         .find(|m| m.1 == 1 && m.2 == 1)
@@ -313,7 +327,7 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
                 cores: r * t,
                 model_error: (predicted.total() - tn) / tn,
                 model: predicted,
-                fitted: model::fits_on(&point),
+                fitted: given_model.is_none() && model::fits_on(&point),
                 figures,
                 repeats_s,
                 speedup,
@@ -330,11 +344,23 @@ pub fn scale(opts: &ScaleOptions) -> Result<Study, ScaleError> {
         machine_cores,
         pingpong,
         model,
+        model_from: opts.model_from.as_ref().map(|p| p.display().to_string()),
         rows,
         projection,
     };
     report::write(&opts.out, &study)?;
     Ok(study)
+}
+
+/// The model of the study in `dir` (`dir/scale.json`, as [`report::write`] writes it).
+fn read_model(dir: &Path) -> Result<Model, ScaleError> {
+    let bad = |message: String| ScaleError::Input { option: "--model-from", message };
+    let path = dir.join("scale.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("{} is not JSON: {e}", path.display())))?;
+    let model = json.get("model").ok_or_else(|| bad(format!("{} has no `model`", path.display())))?;
+    serde_json::from_value(model.clone()).map_err(|e| bad(format!("{}: `model`: {e}", path.display())))
 }
 
 /// Default output folder of a study of `scene`.

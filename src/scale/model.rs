@@ -28,7 +28,7 @@
 //! bytes are inputs: they are counted in the runs (summary.json), not timed, so a
 //! prediction uses none of the predicted run's timings.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Reductions over ranks per step: the time-step extremes (`Solver`'s `max`), the sums of
 /// the step statistics and the driver's fault flags.
@@ -55,7 +55,7 @@ pub struct Point {
 }
 
 /// The network and packing figures of the ping-pong.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Network {
     /// One-way time of a small message [s].
     pub latency_s: f64,
@@ -90,7 +90,7 @@ impl Breakdown {
 }
 
 /// The fitted coefficients and the network they are combined with.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Model {
     /// c_p: one fluid-particle-step on one thread [s].
     pub particle_s: f64,

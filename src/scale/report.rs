@@ -136,10 +136,13 @@ pub fn markdown(study: &Study) -> String {
         p.pack_s_per_byte * 1e9
     );
     let m = &study.model;
+    let origin = match &study.model_from {
+        Some(dir) => format!("Model of the study in {dir} (fitted there to {} run(s), none of these)", m.fitted_on),
+        None => format!("Model fitted to {} run(s) of 1 × T and 2 × 1", m.fitted_on),
+    };
     let _ = writeln!(
         s,
-        "Model fitted to {} run(s) of 1 × T and 2 × 1: {:.4} µs per fluid-particle-step on one thread, thread efficiency {:.3} and rank efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
-        m.fitted_on,
+        "{origin}: {:.4} µs per fluid-particle-step on one thread, thread efficiency {:.3} and rank efficiency {:.3} per doubling; {} cores on this machine. Largest error on runs it was not fitted to: {}.",
         m.particle_s * 1e6,
         m.thread_efficiency_per_doubling,
         m.rank_efficiency_per_doubling,
