@@ -155,7 +155,10 @@ impl Model {
                     (compute > 0.0).then(|| (ideal.compute / compute).log2() / doublings)
                 })
                 .collect();
-            if logs.is_empty() { 1.0 } else { (logs.iter().sum::<f64>() / logs.len() as f64).exp2() }
+            // at most 1: a doubling faster than ideal is a slow baseline on shared cores
+            // (seen here: 1 × 1 at 258 ms against 213–233 in other series), and raised to
+            // the seed's five doublings it would promise a super-linear node
+            if logs.is_empty() { 1.0 } else { (logs.iter().sum::<f64>() / logs.len() as f64).exp2().min(1.0) }
         };
         model.thread_efficiency_per_doubling =
             geometric_mean(&model, &|p| (p.ranks == 1 && p.threads > 1).then_some(p.threads as f64));
@@ -277,6 +280,17 @@ mod tests {
         let fit = Model::fit(&pts, net()).expect("fit");
         // Σ t W / Σ W² = (0.11e5 + 0.87e5) / 10e10
         assert!((fit.particle_s - 0.98e5 / 10e10).abs() < 1e-18);
+        assert_eq!((fit.thread_efficiency_per_doubling, fit.rank_efficiency_per_doubling), (1.0, 1.0));
+    }
+
+    #[test]
+    fn efficiencies_above_one_are_fitted_as_one() {
+        let mut pts = vec![point(1, 1, 1e5), point(1, 2, 1e5), point(2, 1, 5e4)];
+        // a slow serial run: both doublings look better than ideal
+        pts[0].s_per_step = 0.26;
+        pts[1].s_per_step = 0.12;
+        pts[2].s_per_step = 0.12;
+        let fit = Model::fit(&pts, net()).expect("fit");
         assert_eq!((fit.thread_efficiency_per_doubling, fit.rank_efficiency_per_doubling), (1.0, 1.0));
     }
 
