@@ -8,6 +8,7 @@
 //! and the study falls back on what it can derive (the all-rank totals over the ranks).
 
 use super::ScaleError;
+use serde::Deserialize;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -89,28 +90,8 @@ impl Launcher {
     }
 }
 
-/// The step time split of a rank or of the run [s per step].
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct Split {
-    pub step: f64,
-    pub compute: f64,
-    pub halo_wait: f64,
-    pub migration: f64,
-    pub balance: f64,
-}
-
-impl Split {
-    fn of(v: &Value) -> Option<Split> {
-        let f = |k: &str| v.get(k).and_then(Value::as_f64);
-        Some(Split {
-            step: f("step")?,
-            compute: f("compute")?,
-            halo_wait: f("halo_wait")?,
-            migration: f("migration")?,
-            balance: f("balance")?,
-        })
-    }
-}
+/// The step time split of a rank or of the run, as the summary's accounting writes it.
+pub use crate::accounting::Split;
 
 /// What the study takes from one run's summary.json.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
@@ -241,7 +222,7 @@ impl RunFigures {
             max_halo: max_of(per_rank.iter().copied(), "halo_mean"),
             halo_over_owned: par.get("halo_over_owned").and_then(Value::as_f64),
             messages_per_neighbour: neighbours,
-            split: par.get("seconds_per_step").and_then(Split::of),
+            split: par.get("seconds_per_step").and_then(|v| Split::deserialize(v).ok()),
             memory_per_particle: memory.filter(|m| !m.is_empty()),
             peak_memory_per_particle: v.get("peak_memory_per_particle_bytes").and_then(Value::as_f64),
         })
