@@ -89,6 +89,19 @@ fn dt_max_caps_the_adaptive_step() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `kernel` reaches the scene: the two kernels give two still-water errors, and each row
+/// names its kernel.
+#[test]
+fn kernel_is_varied() {
+    let out = study("cases/hydrostatic_2d.toml", "dx=0.1,kernel=wendland_c2,cubic_spline,end_time=0.2", "kernel");
+    let rows = read_csv(&out.join("study.csv"));
+    assert_eq!(rows.len(), 2);
+    let error = |k: &str| number(rows.iter().find(|r| r["kernel"] == k).expect("row"), "error");
+    assert!(error("wendland_c2").is_finite() && error("cubic_spline").is_finite());
+    assert_ne!(error("wendland_c2"), error("cubic_spline"), "the kernel was not applied");
+    std::fs::remove_dir_all(&out).ok();
+}
+
 #[test]
 fn bad_vary_exits_2_before_running() {
     let out = std::env::temp_dir().join(format!("eisph-study-bad-{}", std::process::id()));
@@ -97,6 +110,7 @@ fn bad_vary_exits_2_before_running() {
         ("dx=0.1,abc", "not a number"),
         ("pressure=eisph,fast", "pressure.solver"),
         ("dx=-0.1", "simulation.dx_m"),
+        ("kernel=gaussian", "simulation.kernel"),
     ] {
         let o = eisph(&["study", "cases/hydrostatic_2d.toml", "--vary", vary, "--out", out.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);

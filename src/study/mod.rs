@@ -175,9 +175,10 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 13] = [
+const KEYS: [Key; 14] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
+    Key { name: "kernel", table: "simulation", field: "kernel", kind: ValueKind::Text },
     Key { name: "pressure", table: "pressure", field: "solver", kind: ValueKind::Text },
     Key { name: "sweeps", table: "pressure", field: "sweeps", kind: ValueKind::Int },
     Key { name: "sweep_tolerance", table: "pressure", field: "sweep_tolerance", kind: ValueKind::Float },
