@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Kernel support on SPHERIC Test 2 (cases/peer_dam_break_3d): what a smaller support buys per
+# step and costs in accuracy. 1) `eisph study` at dx = 0.04 m to 0.6 s, one thread, Wendland C2
+# at h/dx = 1.0, 1.2, 1.4 (P1 RMS, first peak, µs per particle-step, bytes per particle);
+# 2) time to solution at dx = 0.02 m to 0.6 s on THREADS threads for h/dx = 1.4 (shipped) and
+# 1.0, scored with benches/time_to_solution.py (front arrival, P1 RMS at 50 Hz, plateau).
+# h/dx = 1.0 and 1.4 are the Wendland supports `eisph check` finds free of the lattice's shear
+# mode in 3-D (1.1–1.3 and every cubic-spline support from 1.0 to 1.5 are not). Not a test:
+# timing on a shared machine is noisy; ~25 min on 2 cores.
+#
+#   benches/kernel_support.sh [THREADS]     (default 2)
+# Environment: EISPH_SUPPORT_OUT (default target/bench-support), T_END (0.6).
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+ROOT=$PWD
+OUT=$(mkdir -p "${EISPH_SUPPORT_OUT:-target/bench-support}" && readlink -f "${EISPH_SUPPORT_OUT:-target/bench-support}")
+NT=${1:-2}
+T_END=${T_END:-0.6}
+cargo build --release --quiet
+cp target/release/eisph "$OUT/eisph"
+base="$OUT/h1.4.toml"
+sed -e "s|file = \"reference/|file = \"$ROOT/cases/reference/|" -e "s/^snapshots = .*/snapshots = false/" \
+    cases/peer_dam_break_3d.toml >"$base"
+sed -e 's/^h_over_dx = .*/h_over_dx = 1.0/' "$base" >"$OUT/h1.0.toml"
+echo "== $(date -u +%FT%TZ) $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); output in $OUT"
+"$OUT/eisph" study "$base" --error pressure:P1 --threads 1 --out "$OUT/study" \
+    --vary "dx=0.04,end_time=$T_END,kernel=wendland_c2,h_over_dx=1.0,1.2,1.4"
+for v in h1.0 h1.4; do
+    echo "-- $v, load $(cut -d' ' -f1 /proc/loadavg)"
+    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --overwrite --out "$OUT/$v" | sed -n 1p
+done
+PY=python3
+[ -x target/pyenv/bin/python ] && PY=target/pyenv/bin/python
+"$PY" benches/time_to_solution.py "$OUT/h1.4" "$OUT/h1.0"
