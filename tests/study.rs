@@ -102,6 +102,25 @@ fn kernel_is_varied() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// `sweeps_per_step` counts the Jacobi sweeps: K of a fixed-K variant exactly, and at
+/// least one and at most the cap with a tolerance.
+#[test]
+fn sweeps_per_step_is_the_sweep_count() {
+    let out = study("cases/hydrostatic_2d.toml", "dx=0.1,end_time=0.2,sweeps=1,3,sweep_tolerance=1e-300,0.5", "sweeps");
+    let rows = read_csv(&out.join("study.csv"));
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        let (k, tolerance, per_step) =
+            (number(r, "sweeps"), number(r, "sweep_tolerance"), number(r, "sweeps_per_step"));
+        if tolerance < 1e-100 {
+            assert_eq!(per_step, k, "τ = 0: K sweeps every step");
+        } else {
+            assert!((1.0..=k).contains(&per_step), "τ = {tolerance}, cap {k}: {per_step} sweeps a step");
+        }
+    }
+    std::fs::remove_dir_all(&out).ok();
+}
+
 #[test]
 fn bad_vary_exits_2_before_running() {
     let out = std::env::temp_dir().join(format!("eisph-study-bad-{}", std::process::id()));

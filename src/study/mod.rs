@@ -310,6 +310,9 @@ pub struct Outcome {
     /// Pressure: each gauge's figures (None when the variant failed).
     pub pressure: Vec<(String, Option<crate::pressure_error::PressureError>)>,
     pub isph_iterations_per_step: f64,
+    /// EISPH: Jacobi sweeps per step (1 with one fixed sweep; the deterministic cost of
+    /// `sweeps`/`sweep_tolerance`, where wall time is noisy).
+    pub sweeps_per_step: f64,
     /// Empty when the variant ran to its end.
     pub failure: String,
 }
@@ -582,6 +585,7 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
         lead,
         pressure: pressure_figures,
         isph_iterations_per_step: solver.solve_iterations() as f64 / steps_f,
+        sweeps_per_step: solver.sweep_count().total as f64 / steps_f,
         failure,
     }))
 }
