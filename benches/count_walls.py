@@ -58,8 +58,14 @@ def main():
     dx = scene["simulation"]["dx_m"]
     # boundary layers: a wall particle at dx/2 behind the face and dummies to 2h behind it
     thickness = math.ceil(2.0 * scene["simulation"].get("h_over_dx", 1.4) - 1e-9) * dx
-    tanks = [(np.array(w["min_m"]), np.array(w["max_m"])) for w in scene.get("wall", []) if w["type"] == "tank"]
-    obstacles = [(np.array(w["min_m"]), np.array(w["max_m"])) for w in scene.get("wall", []) if w["type"] == "obstacle"]
+    # the boxes as the code builds them: far faces moved onto the lattice, min + n dx with
+    # n = round(length/dx) (`eisph check` warns of each face it moves)
+    def built(w):
+        lo, hi = np.array(w["min_m"]), np.array(w["max_m"])
+        return lo, lo + np.maximum(np.floor((hi - lo) / dx + 0.5), 1.0) * dx  # Rust rounds half away from 0
+
+    tanks = [built(w) for w in scene.get("wall", []) if w["type"] == "tank"]
+    obstacles = [built(w) for w in scene.get("wall", []) if w["type"] == "obstacle"]
     files = snapshots.steps(out)
     behind_max = through_max = over_max = 0
     behind_first = through_first = None

@@ -151,8 +151,17 @@ pub struct Survey {
 
 impl<const D: usize> Walls<D> {
     pub fn new(scene: &Scene, params: &Params, domain: Domain<D>, site: Option<Arc<SiteWalls>>) -> Self {
-        let walls = |kind| scene.walls.iter().filter(move |w| w.kind == kind).map(|w| aabb(&w.min_m, &w.max_m));
         let dx = params.dx;
+        // The faces as built: a box edge that is not a whole number of dx has its far face
+        // moved onto the lattice (SPHERIC Test 2's 3.22 m tank at dx = 0.04 m is 3.24 m
+        // long), and its wall particles sit dx/2 behind that face, not the scene's.
+        let walls = move |kind| {
+            scene
+                .walls
+                .iter()
+                .filter(move |w| w.kind == kind)
+                .map(move |w| aabb::<D>(&w.min_m, &w.max_m).on_lattice(dx))
+        };
         let layers = eisph_physics::geometry::wall_layers(params.kernel(D).support(), dx);
         Self {
             dx,
@@ -551,6 +560,38 @@ mod tests {
         let (_, face) = at(-0.55 * dx, -2.0 * dx).expect("in the corner, deeper below the floor");
         assert_eq!(face.name(2), "floor of tank 0");
         assert!(walls.outside_domain(Vector([0.1, -1.5])) && !walls.outside_domain(Vector([0.1, 0.1])));
+    }
+
+    /// At a dx the tank's length is no whole multiple of (SPHERIC Test 2's 3.22 m at
+    /// dx = 0.04 m: built 3.24 m long), the faces are where the code built the walls: every
+    /// wall particle below the rim row (wall across the thickness, z = 0.98 m) sits dx/2
+    /// behind a face (to rounding), and a
+    /// fluid centre at the built face is in front of its wall layer.
+    #[test]
+    fn faces_follow_the_lattice_the_walls_are_built_on() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/spheric_test2.toml");
+        let mut scene = Scene::load(&path).expect("shipped case");
+        scene.simulation.dx_m = 0.04;
+        let dx = 0.04;
+        let setup = crate::setup::build::<3>(&scene).expect("set-up");
+        let walls = Walls::<3>::new(&scene, &setup.params, setup.domain, None);
+        let ps = &setup.particles;
+        // the x-max wall below its rim row (the rim is wall particles across the thickness)
+        let x_max_wall =
+            (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Wall && ps.pos[i][0] > 3.0 && ps.pos[i][2] < 0.9);
+        let wall_x = x_max_wall.map(|i| ps.pos[i][0]).fold(f64::MIN, f64::max);
+        assert!((wall_x - (3.24 + 0.5 * dx)).abs() < 1e-9, "x-max wall layer at {wall_x}");
+        let mut behind = 0;
+        for i in (0..ps.len()).filter(|&i| ps.kind[i] == Kind::Wall && ps.pos[i][2] < 0.96) {
+            if let Some((d, _)) = walls.behind_face(ps.pos[i]) {
+                assert!(d <= 0.5 * dx + 1e-9, "wall particle {i} {d} m behind a face");
+                behind += 1;
+            }
+        }
+        assert!(behind > 0, "the wall particles are behind the faces");
+        assert_eq!(walls.through_wall(Vector([3.24 + 0.45 * dx, 0.5, 0.3])), None, "in front of the wall layer");
+        let (_, face) = walls.through_wall(Vector([3.24 + 0.55 * dx, 0.5, 0.3])).expect("behind the x-max wall layer");
+        assert_eq!(face.name(3), "x-max wall of tank 0");
     }
 
     #[test]

@@ -50,6 +50,18 @@ impl<const D: usize> Aabb<D> {
         Ok(n)
     }
 
+    /// The box its particles are built on at spacing `dx`: min kept, far faces at
+    /// min + n dx ([`Aabb::lattice_dims`]); the box itself when it has no lattice.
+    pub fn on_lattice(&self, dx: f64) -> Self {
+        let mut out = *self;
+        if let Ok(n) = self.lattice_dims(dx) {
+            for k in 0..D {
+                out.max[k] = self.min[k] + n[k] as f64 * dx;
+            }
+        }
+        out
+    }
+
     /// How far the lattice rule moves the far face on each axis [m] (positive: outward).
     pub fn lattice_shift(&self, dx: f64) -> [f64; D] {
         let mut out = [0.0; D];

@@ -276,12 +276,18 @@ pub struct SnapshotCount {
 pub fn count_snapshots(scene: &Scene, out: &Path) -> SnapshotCount {
     let d = scene.simulation.dimension;
     let half = 0.5 * scene.simulation.dx_m;
+    // the boxes as the code builds them: far faces moved onto the lattice, min + n dx with
+    // n = round(length/dx) (`eisph check` warns of each face it moves)
+    let dx = scene.simulation.dx_m;
+    let on_lattice = |lo: &[f64], hi: &[f64]| -> Vec<f64> {
+        lo.iter().zip(hi).map(|(l, h)| l + ((h - l) / dx).round().max(1.0) * dx).collect()
+    };
     let boxes = |kind| {
         scene
             .walls
             .iter()
             .filter(move |w| w.kind == kind)
-            .map(|w| (w.min_m.clone(), w.max_m.clone()))
+            .map(|w| (w.min_m.clone(), on_lattice(&w.min_m, &w.max_m)))
             .collect::<Vec<_>>()
     };
     let (tanks, obstacles) = (boxes(eisph::scene::WallKind::Tank), boxes(eisph::scene::WallKind::Obstacle));
