@@ -320,6 +320,11 @@ pub struct Pressure {
     /// eisph, isph: the largest shift of one step over dx.
     #[serde(default = "default_shifting_max")]
     pub shifting_max_over_dx: f64,
+    /// eisph, isph: B of the surface row's spacing shift (`eisph_physics::shifting`): its
+    /// pairs closer than dx part along the surface at B times the interior's rate; 0: the
+    /// surface row is not shifted.
+    #[serde(default)]
+    pub shifting_surface: f64,
     /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -398,6 +403,7 @@ impl Default for Pressure {
             ghost_surface: true,
             shifting: 0.0,
             shifting_max_over_dx: default_shifting_max(),
+            shifting_surface: 0.0,
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             sound_speed_m_s: None,
@@ -733,6 +739,7 @@ impl Scene {
             return Err(invalid("pressure.sweeps", "must be at least 1"));
         }
         non_negative("pressure.shifting", p.shifting)?;
+        non_negative("pressure.shifting_surface", p.shifting_surface)?;
         if p.shifting > 0.0 && p.solver == PressureSolver::Wcsph {
             return Err(invalid("pressure.shifting", "applies to eisph and isph (wcsph has δ-SPH diffusion)"));
         }

@@ -65,8 +65,11 @@ pub fn params(scene: &Scene) -> Params {
         allow_negative_pressure: p.negative_pressure == NegativePressure::Allow,
         lattice_normalisation: p.lattice_normalisation,
         ghost_surface: p.ghost_surface,
-        shifting: (p.shifting > 0.0)
-            .then_some(Shifting { coefficient: p.shifting, max_over_dx: p.shifting_max_over_dx }),
+        shifting: (p.shifting > 0.0).then_some(Shifting {
+            coefficient: p.shifting,
+            max_over_dx: p.shifting_max_over_dx,
+            surface: p.shifting_surface,
+        }),
         time_step: match scene.time_step {
             TimeStep::Fixed { dt_s } => TimeStepPolicy::Fixed { dt: dt_s },
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {

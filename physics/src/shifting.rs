@@ -45,6 +45,11 @@ pub struct Shifting {
     pub coefficient: f64,
     /// The largest shift of one step over dx.
     pub max_over_dx: f64,
+    /// B of the surface row's spacing shift (0: the surface row stays): the share of the
+    /// interior's restoring rate D K with which surface-row pairs closer than dx part along
+    /// the surface.
+    #[serde(default)]
+    pub surface: f64,
 }
 
 /// What the correction stage needs of [`Shifting`], in lengths of the run.
@@ -63,6 +68,11 @@ pub struct ShiftConstants {
     pub rho0: f64,
     /// β ρ0: below it a particle is free surface (as the pressure sweep takes it).
     pub surface_rho: f64,
+    /// ½ B K: K the restoring stiffness of ∇C on the rest lattice (∇C = K ε for a
+    /// particle displaced by ε) [1/m²]; 0: the surface row stays.
+    pub row_stiffness: f64,
+    /// dx [m]: the spacing the surface row is restored to.
+    pub dx: f64,
 }
 
 /// The share of a full neighbourhood's ∇·r below which a particle is taken to be within
@@ -70,6 +80,10 @@ pub struct ShiftConstants {
 /// cut off at its far end where ⟨ρ⟩, dominated by the near ones, does not; a compressed
 /// or disordered interior stays within a few % of the lattice's).
 pub const SURFACE_ZONE: f64 = 0.98;
+
+/// The share of a full neighbourhood's ∇·r below which a particle is splash: no surface
+/// to keep, its close neighbours push it in every direction.
+pub const SPLASH: f64 = 0.5;
 
 /// The share of a full neighbourhood's ∇·r below which a particle is in the surface row.
 pub const SURFACE_ROW: f64 = 0.85;
@@ -88,7 +102,20 @@ impl ShiftConstants {
                 spread -= volume * kernel.f(r2.sqrt()) * r2;
             }
         }
+        // K from a particle displaced by ε along the first axis: ∇C = Σ_j V F r_ij
+        let eps = 1e-3 * dx;
+        let mut grad = 0.0;
+        for k in 0..side.pow(dim as u32) {
+            let x: Vec<f64> = (0..dim).map(|a| ((k / side.pow(a as u32)) % side - reach) as f64 * dx).collect();
+            let r: Vec<f64> = x.iter().enumerate().map(|(a, v)| if a == 0 { eps - v } else { -v }).collect();
+            let d = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if x.iter().any(|v| *v != 0.0) && d < kernel.support() {
+                grad += volume * kernel.f(d) * r[0];
+            }
+        }
         Self {
+            row_stiffness: 0.5 * s.surface * grad / eps,
+            dx,
             coefficient_h: s.coefficient * kernel.h(),
             max_step: s.max_over_dx * dx,
             volume,
@@ -126,12 +153,39 @@ impl<const D: usize> ShiftSums<D> {
         }
     }
 
-    /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt.
+    /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt; its
+    /// neighbours (r_ij in list order, their indices and the kinds) for the surface row.
     #[inline]
-    pub(crate) fn shift(self, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
+    pub(crate) fn shift(
+        self,
+        s: &ShiftConstants,
+        (rho, speed, dt): (f64, f64, f64),
+        (r, js, kind): (&[Vector<D>], &[u32], &[Kind]),
+    ) -> Vector<D> {
         let spread = self.spread * s.volume;
         if rho < s.surface_rho || spread < SURFACE_ROW * s.zone_spread / SURFACE_ZONE {
-            return Vector::ZERO;
+            if s.row_stiffness == 0.0 {
+                return Vector::ZERO;
+            }
+            let n2 = self.grad_c.norm2();
+            if n2 == 0.0 {
+                return Vector::ZERO;
+            }
+            let n = self.grad_c * (-1.0 / n2.sqrt());
+            let mut push = Vector::ZERO;
+            for (&r, &j) in r.iter().zip(js) {
+                let d2 = r.norm2();
+                if kind[j as usize] == Kind::Fluid && d2 < s.dx * s.dx && r.dot(n).abs() < 0.5 * s.dx && d2 > 0.0 {
+                    let d = d2.sqrt();
+                    push += r * ((s.dx - d) / d);
+                }
+            }
+            if spread >= SPLASH * s.zone_spread / SURFACE_ZONE {
+                push -= n * push.dot(n);
+            }
+            let dr = push * (s.coefficient_h * speed * dt * s.row_stiffness);
+            let len = dr.norm();
+            return if len > s.max_step { dr * (s.max_step / len) } else { dr };
         }
         let mut g = self.grad_c * s.volume;
         if self.near_surface || spread < s.zone_spread {
@@ -155,7 +209,7 @@ mod tests {
     use crate::params::{Params, PressureModel, TimeStepPolicy};
     use crate::stages::{Constants, WallPressure};
 
-    fn constants() -> (Constants, ShiftConstants, f64) {
+    fn constants_with(surface: f64) -> (Constants, ShiftConstants, f64) {
         let p = Params {
             dx: 0.01,
             h_over_dx: 1.4,
@@ -178,9 +232,31 @@ mod tests {
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         };
         let c = p.constants(2);
-        let s =
-            ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, &c.kernel, p.dx, 2, (p.rho0, p.beta));
+        let s = ShiftConstants::new(
+            &Shifting { coefficient: 2.0, max_over_dx: 0.2, surface },
+            &c.kernel,
+            p.dx,
+            2,
+            (p.rho0, p.beta),
+        );
         (c, s, p.dx)
+    }
+
+    fn constants() -> (Constants, ShiftConstants, f64) {
+        constants_with(0.0)
+    }
+
+    /// A particle's sums and its fluid neighbours' r_ij, as the correction stage has them.
+    struct Near {
+        sums: ShiftSums<2>,
+        r: Vec<Vector<2>>,
+    }
+
+    impl Near {
+        fn shift(self, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<2> {
+            let (js, kind): (Vec<u32>, Vec<Kind>) = (0..self.r.len()).map(|j| (j as u32, Kind::Fluid)).unzip();
+            self.sums.shift(s, (rho, speed, dt), (&self.r, &js, &kind))
+        }
     }
 
     /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
@@ -190,15 +266,16 @@ mod tests {
         xi: Vector<2>,
         others: &[Vector<2>],
         rho: &dyn Fn(Vector<2>) -> f64,
-    ) -> ShiftSums<2> {
-        let mut s = ShiftSums::new();
+    ) -> Near {
+        let mut near = Near { sums: ShiftSums::new(), r: Vec::new() };
         for &xj in others {
             let r = xi - xj;
             if r.norm2() > 0.0 && r.norm() < c.kernel.support() {
-                s.add(sc, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+                near.sums.add(sc, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+                near.r.push(r);
             }
         }
-        s
+        near
     }
 
     fn lattice(dx: f64, n: i32, top: i32) -> Vec<Vector<2>> {
@@ -229,7 +306,7 @@ mod tests {
             sums(&c, &s, x, &others, &rho)
         };
         let top = Vector([0.0, 0.0]);
-        assert!(beside(top, None).grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
+        assert!(beside(top, None).sums.grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
         for crowd in [None, Some(Vector([0.4 * dx, 0.0])), Some(Vector([0.0, -0.4 * dx]))] {
             assert_eq!(beside(top, crowd).shift(&s, rho(top), 1.0, 1e-3), Vector::ZERO, "surface row, {crowd:?}");
         }
@@ -254,7 +331,7 @@ mod tests {
         let mut pts = lattice(dx, 6, 6);
         pts.retain(|x| x.norm2() > 0.0);
         let eps = 1e-3 * dx;
-        let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).grad_c * s.volume;
+        let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).sums.grad_c * s.volume;
         let k = g[0] / eps * dx * dx;
         assert!((0.45..0.51).contains(&k), "K = {k:.4}/dx²");
         assert!(g[1].abs() < 1e-9 * g[0]);

@@ -606,7 +606,7 @@ pub fn pressure_acceleration<const D: usize>(
             }
         }
         if let Some(s) = &c.shifting {
-            shift_out[li] = order.shift(s, rho[i], (vel_star[i] + acc * dt).norm(), dt);
+            shift_out[li] = order.shift(s, (rho[i], (vel_star[i] + acc * dt).norm(), dt), (&pairs.r, js, kind));
         }
         acc_out[li] = acc;
     }

@@ -175,13 +175,14 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 13] = [
+const KEYS: [Key; 14] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "pressure", table: "pressure", field: "solver", kind: ValueKind::Text },
     Key { name: "sweeps", table: "pressure", field: "sweeps", kind: ValueKind::Int },
     Key { name: "sweep_tolerance", table: "pressure", field: "sweep_tolerance", kind: ValueKind::Float },
     Key { name: "shifting", table: "pressure", field: "shifting", kind: ValueKind::Float },
+    Key { name: "shifting_surface", table: "pressure", field: "shifting_surface", kind: ValueKind::Float },
     Key { name: "alpha", table: "pressure", field: "alpha", kind: ValueKind::Float },
     Key { name: "beta", table: "pressure", field: "beta", kind: ValueKind::Float },
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },
