@@ -1,27 +1,32 @@
 //! Particle order: how many fluid particles crowd a neighbour (closer than dx/2), counted
-//! from the snapshots of a whole run as a user's script would ([`crowded_shares`]), with
-//! and without particle shifting (`pressure.shifting`, `eisph_physics::shifting`).
+//! from the snapshots of a whole run as a user's script would ([`crowded_shares`]). The
+//! target (issue 13): fewer than 0.5 % at every snapshot of the Marrone case (H/dx = 40
+//! and 80) and of `dam_break_2d`, with the fluid's mean ⟨ρ⟩ kept near ρ0.
 //!
-//! On the initial lattice no particle is crowded. Without shifting the Marrone case
-//! (H/dx = 40) ends with 9.9 % of its fluid crowded (the closest pairs 0.004 dx apart);
-//! with shifting (A = 20, as the case ships) the worst snapshot has 6.9 %, half of them in the surface row,
-//! which is not shifted (shifting it tangentially compressed the fluid by up to 10 %, and
-//! the full shift lifts it off the surface). The issue's target, < 0.5 % at every
-//! snapshot, is missed by that surface row; what shifting buys is the pressure (see
-//! tests/dam_break.rs). Both runs must keep the fluid's mean ⟨ρ⟩ near ρ0: shifting that
-//! spreads or packs the fluid shows there first.
+//! On the initial lattice no particle is crowded. The interior shift (`pressure.shifting`,
+//! A = 20, as the Marrone case ships) alone leaves 6.9 % of the Marrone fluid crowded
+//! (3.1 % at H/dx = 80) and 3.6 % of dam_break_2d's, most of it in the unshifted
+//! free-surface row, where p = 0 and nothing holds particles apart along the surface. With
+//! the surface row's spacing shift (`pressure.shifting_surface = 1`,
+//! `eisph_physics::shifting`) the worst snapshots measured 0.38 % (Marrone, H/dx = 40),
+//! 0.27 % (H/dx = 80, not run here: minutes) and 0.19 % (dam_break_2d, A = 20); these tests
+//! assert the target with that option on. The cases do not ship it: on the Marrone case it
+//! raised the De Courcy sensors' RMS (P1 0.108 → 0.143 ρgH, P2 0.107 → 0.141), beyond
+//! tests/dam_break.rs's bounds. Every run must also keep the fluid's mean ⟨ρ⟩ near ρ0: a
+//! shift that spreads or packs the fluid shows there first (twice the surface stiffness
+//! packed the Marrone fluid by 13 %).
 
 mod common;
 
 use common::*;
 use eisph::run::{RunOptions, run};
 
-/// The largest crowded share of any snapshot of the Marrone case run with `overrides`,
-/// after checking that every particle stayed, finite and inside the walls, and that the
-/// fluid's mean ⟨ρ⟩/ρ0 stayed within 0.95 … 1.02 (the surface rows' cut-off support alone
-/// takes ~3 % once the flow has splashed).
-fn worst_crowding(tag: &str, overrides: &[(&str, &str)]) -> f64 {
-    let scene = case_with("dam_break_2d_marrone", overrides);
+/// The largest crowded share of any snapshot of `case` run with `overrides`, after
+/// checking that every particle stayed, finite and inside the walls, and that the fluid's
+/// mean ⟨ρ⟩/ρ0 stayed within 0.95 … 1.02 (the surface rows' cut-off support alone takes
+/// ~3 % once the flow has splashed).
+fn worst_crowding(case: &str, tag: &str, overrides: &[(&str, &str)]) -> f64 {
+    let scene = case_with(case, overrides);
     let dir = std::env::temp_dir().join(format!("eisph-order-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let opts = RunOptions { out: dir.clone(), ranks: Some(1), ..RunOptions::default() };
@@ -48,10 +53,23 @@ fn worst_crowding(tag: &str, overrides: &[(&str, &str)]) -> f64 {
     worst
 }
 
+/// The issue's target on the Marrone case (as shipped, A = 20) with the surface row's shift.
 #[test]
-fn shifting_orders_the_marrone_particles_and_keeps_their_density() {
-    let plain = worst_crowding("plain", &[("pressure.shifting", "0.0")]);
-    let shifted = worst_crowding("shifted", &[]); // the case as shipped, A = 20
-    assert!(plain > 0.05, "the unshifted run crowds ({:.2} %): the measure sees disorder", 100.0 * plain);
-    assert!(shifted < 0.8 * plain, "shifting orders: {shifted:.4} against {plain:.4}");
+fn the_marrone_particles_stay_apart_and_keep_their_density() {
+    let ordered = worst_crowding("dam_break_2d_marrone", "marrone", &[("pressure.shifting_surface", "1.0")]);
+    assert!(ordered < 0.005, "the target is < 0.5 % at every snapshot: {:.2} %", 100.0 * ordered);
+}
+
+/// The same target on dam_break_2d as shipped; without shifting the same measure sees its
+/// disorder (3.6 %), so the measure can fail.
+#[test]
+fn the_dam_break_particles_stay_apart_and_keep_their_density() {
+    let shipped = worst_crowding("dam_break_2d", "dam-break", &[]);
+    assert!(shipped < 0.005, "the target is < 0.5 % at every snapshot: {:.2} %", 100.0 * shipped);
+    let plain = worst_crowding(
+        "dam_break_2d",
+        "dam-break-plain",
+        &[("pressure.shifting", "0.0"), ("pressure.shifting_surface", "0.0")],
+    );
+    assert!(plain > 0.02, "the unshifted run crowds ({:.2} %): the measure sees disorder", 100.0 * plain);
 }

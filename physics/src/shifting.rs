@@ -11,8 +11,38 @@
 //! surface zone (∇·r_i < 0.98 of it, or a water neighbour's ⟨ρ⟩ < β ρ0):
 //!              δr_i = −D_i (I − n_i ⊗ n_i) ∇C_i,  n_i = ∇ρ_i/|∇ρ_i|,
 //!              ∇ρ_i = Σ_water j V (⟨ρ_j⟩ − ⟨ρ_i⟩) ∇W_ij
+//! surface row with the spacing shift B > 0 (`shifting_surface`; B = 0: δr_i = 0 there):
+//!              δr_i = ½ B K D_i P_i (I − s_i ⊗ s_i) Σ_j∈R_i (dx − r_ij) r_ij/r_ij,
+//!              s_i = −∇C_i/|∇C_i| (outward),
+//!              R_i: fluid j with r_ij < dx and |r_ij·s_i| < dx/2 (the row's close pairs),
+//!              K: ∇C = K ε for a particle displaced by ε on the rest lattice (0.48/dx²
+//!              for Wendland C2, h = 1.4 dx), so B = 1 is the interior's rate D K,
+//!              P_i: takes away the component along b_i = Σ_wall,dummy F r_ib (towards
+//!              the walls) when the push has one
 //! |δr_i| ≤ s_max dx
 //! ```
+//!
+//! Why the surface row has its own shift (cases/dam_break_2d_marrone, H/dx = 40, A = 20;
+//! `benches/particle_order.py --where`): of the 6.9 % of the fluid crowded in the worst
+//! snapshot, 5.3 % sat within a row of the free surface, 0.6 % in splash, 0.9 % inside;
+//! the crowded pairs lay along the surface (median |cos| of pair and normal 0.0–0.2 mid-run)
+//! and hardly approached (median relative normal speed ≈ 0). Surface particles have p = 0:
+//! where the surface contracts nothing holds them apart along it, and their ∇C, dominated
+//! by the cut-off support, is no measure of disorder. So only the row's close pairs push,
+//! each by its deficit dx − r: a row at the lattice spacing, the tip of a jet and the row
+//! beneath (|r·s| ≈ dx, the interior shift's) give nothing. B = 1 left 0.38 % crowded
+//! (0.27 % at H/dx = 80, 0.19 % on dam_break_2d) with the mean ⟨ρ⟩ within 0.986–1.017 ρ0;
+//! B = 0.5 0.38 %; B = 2 overshoots (two close neighbours, 2 D K > 1) and packed the fluid
+//! by 13 %. The normal from ∇⟨ρ⟩ (0.38 % but ⟨ρ⟩ down to 0.96 ρ0; 0.94 % at B = 0.5) or from
+//! ∇C without the neighbours closer than 0.9 dx (0.9 %, the fluid expanded by 7 %) did worse
+//! than ∇C itself, though a crowding neighbour tilts it. Without P_i the push (tangential,
+//! or for splash in full) put a fluid particle through the floor at the front's tip: δr
+//! bypasses the wall guard, which limits u. Left out of the walls' supports altogether
+//! (0.66 %) or parting pairs to 0.75 dx only, the sensors did no better. It is off by
+//! default: every form measured raised the Marrone case's De Courcy sensor RMS over
+//! 2.5 ≤ t√(g/H) ≤ 7 (B = 1: P1 0.108 → 0.143 ρgH, P2 0.107 → 0.141; B = 0.5: 0.135 and
+//! 0.140, P1's first peak 3.00 against 2.30) beyond tests/dam_break.rs's bounds, and on
+//! dam_break_2d it moved the front's lead (a/10: 0.085 → 0.12; error 0.033 → 0.045).
 //!
 //! Why the surface is treated so (each measured on cases/dam_break_2d_marrone, README
 //! "Particle shifting"): ∇C at the surface row is dominated by the cut-off support and
@@ -81,10 +111,6 @@ pub struct ShiftConstants {
 /// or disordered interior stays within a few % of the lattice's).
 pub const SURFACE_ZONE: f64 = 0.98;
 
-/// The share of a full neighbourhood's ∇·r below which a particle is splash: no surface
-/// to keep, its close neighbours push it in every direction.
-pub const SPLASH: f64 = 0.5;
-
 /// The share of a full neighbourhood's ∇·r below which a particle is in the surface row.
 pub const SURFACE_ROW: f64 = 0.85;
 
@@ -133,12 +159,14 @@ pub(crate) struct ShiftSums<const D: usize> {
     /// −Σ_j F r²: ∇·r over V.
     spread: f64,
     near_surface: bool,
+    /// Σ_b F r_ib over wall and dummy neighbours: towards the walls.
+    boundary: Vector<D>,
 }
 
 impl<const D: usize> ShiftSums<D> {
     #[inline]
     pub(crate) fn new() -> Self {
-        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, spread: 0.0, near_surface: false }
+        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, spread: 0.0, near_surface: false, boundary: Vector::ZERO }
     }
 
     /// Neighbour j at r = x_i − x_j with F(|r|), its kind and ⟨ρ_j⟩, of particle i with ⟨ρ_i⟩.
@@ -150,6 +178,8 @@ impl<const D: usize> ShiftSums<D> {
         if kind.is_water() {
             self.grad_rho += r * (f * (rho_j - rho_i));
             self.near_surface |= rho_j < s.surface_rho;
+        } else {
+            self.boundary += r * f;
         }
     }
 
@@ -167,25 +197,7 @@ impl<const D: usize> ShiftSums<D> {
             if s.row_stiffness == 0.0 {
                 return Vector::ZERO;
             }
-            let n2 = self.grad_c.norm2();
-            if n2 == 0.0 {
-                return Vector::ZERO;
-            }
-            let n = self.grad_c * (-1.0 / n2.sqrt());
-            let mut push = Vector::ZERO;
-            for (&r, &j) in r.iter().zip(js) {
-                let d2 = r.norm2();
-                if kind[j as usize] == Kind::Fluid && d2 < s.dx * s.dx && r.dot(n).abs() < 0.5 * s.dx && d2 > 0.0 {
-                    let d = d2.sqrt();
-                    push += r * ((s.dx - d) / d);
-                }
-            }
-            if spread >= SPLASH * s.zone_spread / SURFACE_ZONE {
-                push -= n * push.dot(n);
-            }
-            let dr = push * (s.coefficient_h * speed * dt * s.row_stiffness);
-            let len = dr.norm();
-            return if len > s.max_step { dr * (s.max_step / len) } else { dr };
+            return self.row_shift(s, speed * dt, (r, js, kind));
         }
         let mut g = self.grad_c * s.volume;
         if self.near_surface || spread < s.zone_spread {
@@ -197,6 +209,32 @@ impl<const D: usize> ShiftSums<D> {
             g -= n * g.dot(n);
         }
         let dr = g * (-s.coefficient_h * speed * dt);
+        let len = dr.norm();
+        if len > s.max_step { dr * (s.max_step / len) } else { dr }
+    }
+
+    /// δr_i of a surface-row particle: its close row neighbours push it along the surface.
+    fn row_shift(&self, s: &ShiftConstants, travel: f64, (r, js, kind): (&[Vector<D>], &[u32], &[Kind])) -> Vector<D> {
+        let outward = -self.grad_c;
+        let n2 = outward.norm2();
+        if n2 == 0.0 {
+            return Vector::ZERO;
+        }
+        let n = outward * (1.0 / n2.sqrt());
+        let mut push = Vector::ZERO;
+        for (&r, &j) in r.iter().zip(js) {
+            let d2 = r.norm2();
+            if kind[j as usize] == Kind::Fluid && d2 < s.dx * s.dx && d2 > 0.0 && r.dot(n).abs() < 0.5 * s.dx {
+                let d = d2.sqrt();
+                push += r * ((s.dx - d) / d);
+            }
+        }
+        push -= n * push.dot(n);
+        let into_wall = self.boundary.dot(push);
+        if into_wall > 0.0 {
+            push -= self.boundary * (into_wall / self.boundary.norm2()); // the wall guard acts on u only
+        }
+        let dr = push * (s.coefficient_h * travel * s.row_stiffness);
         let len = dr.norm();
         if len > s.max_step { dr * (s.max_step / len) } else { dr }
     }
@@ -319,6 +357,40 @@ mod tests {
         let deep = Vector([0.0, -5.0 * dx]);
         let dr = beside(deep, Some(Vector([0.0, -5.4 * dx]))).shift(&s, rho(deep), 1.0, 1e-3);
         assert!(dr[1] > 0.0 && dr[0].abs() < 1e-9 * dx, "away from the crowding, across: {dr:?}");
+    }
+
+    /// With `shifting_surface` the surface row parts from its close row neighbours along the
+    /// surface (perpendicular to ∇C) and nothing else: not on the lattice, not for a
+    /// neighbour beneath, never towards a wall.
+    #[test]
+    fn the_surface_row_parts_along_the_surface_from_close_row_neighbours() {
+        let (c, s, dx) = constants_with(1.0);
+        let pts = lattice(dx, 12, 0);
+        let rho = |x: Vector<2>| c.rho0 * (1.0 - 0.05 * (x[1] / dx + 2.0).max(0.0));
+        let top = Vector([0.0, 0.0]);
+        let others = |crowd: &[Vector<2>]| {
+            let mut o: Vec<_> = pts.iter().copied().filter(|y| y.norm2() > 0.0).collect();
+            o.extend_from_slice(crowd);
+            o
+        };
+        let at = |crowd: &[Vector<2>]| sums(&c, &s, top, &others(crowd), &rho).shift(&s, rho(top), 1.0, 1e-3);
+        assert_eq!(at(&[]), Vector::ZERO, "a row at the lattice spacing stays");
+        let crowd = [Vector([0.4 * dx, 0.0])];
+        let dr = at(&crowd);
+        assert!(dr[0] < 0.0, "away from the crowding, along the row: {dr:?}");
+        let g = sums(&c, &s, top, &others(&crowd), &rho).sums.grad_c;
+        assert!(dr.dot(g).abs() < 1e-9 * dr.norm() * g.norm(), "nothing along the normal −∇C: {dr:?}");
+        assert!(dr[1].abs() < 0.5 * dr[0].abs(), "which the crowding tilts a little: {dr:?}");
+        assert!(dr.norm() <= s.max_step * (1.0 + 1e-12));
+        let dr = at(&[Vector([0.0, -0.4 * dx])]);
+        assert!(dr.norm() < 1e-9 * dx, "a neighbour beneath is the interior's to order: {dr:?}");
+        // a wall particle to the left: the push towards it is taken away
+        let mut near = sums(&c, &s, top, &others(&[]), &rho);
+        near.sums.add(&s, (Vector([dx, 0.0]), c.kernel.f(dx)), Kind::Wall, (c.rho0, rho(top)));
+        near.sums.add(&s, (Vector([-0.4 * dx, 0.0]), c.kernel.f(0.4 * dx)), Kind::Fluid, (rho(top), rho(top)));
+        near.r.push(Vector([-0.4 * dx, 0.0]));
+        let dr = near.shift(&s, rho(top), 1.0, 1e-3);
+        assert!(dr[0] >= -1e-12 * dx, "not towards the wall: {dr:?}");
     }
 
     /// A particle displaced by ε from its lattice site feels ∇C = K ε with K = 0.48/dx²
