@@ -60,16 +60,13 @@ fn the_marrone_particles_stay_apart_and_keep_their_density() {
     assert!(ordered < 0.005, "the target is < 0.5 % at every snapshot: {:.2} %", 100.0 * ordered);
 }
 
-/// The same target on dam_break_2d as shipped; without shifting the same measure sees its
-/// disorder (3.6 %), so the measure can fail.
+/// The same target on dam_break_2d with A = 20 and B = 1; as shipped, unshifted, the same
+/// measure sees its disorder (3.6 %), so the measure can fail.
 #[test]
 fn the_dam_break_particles_stay_apart_and_keep_their_density() {
-    let shipped = worst_crowding("dam_break_2d", "dam-break", &[]);
-    assert!(shipped < 0.005, "the target is < 0.5 % at every snapshot: {:.2} %", 100.0 * shipped);
-    let plain = worst_crowding(
-        "dam_break_2d",
-        "dam-break-plain",
-        &[("pressure.shifting", "0.0"), ("pressure.shifting_surface", "0.0")],
-    );
+    let shifted = [("pressure.shifting", "20.0"), ("pressure.shifting_surface", "1.0")];
+    let ordered = worst_crowding("dam_break_2d", "dam-break", &shifted);
+    assert!(ordered < 0.005, "the target is < 0.5 % at every snapshot: {:.2} %", 100.0 * ordered);
+    let plain = worst_crowding("dam_break_2d", "dam-break-plain", &[]);
     assert!(plain > 0.02, "the unshifted run crowds ({:.2} %): the measure sees disorder", 100.0 * plain);
 }
