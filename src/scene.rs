@@ -740,6 +740,9 @@ impl Scene {
         }
         non_negative("pressure.shifting", p.shifting)?;
         non_negative("pressure.shifting_surface", p.shifting_surface)?;
+        if p.shifting_surface > 0.0 && p.shifting == 0.0 {
+            return Err(invalid("pressure.shifting_surface", "needs pressure.shifting > 0 (it scales the shift's D)"));
+        }
         if p.shifting > 0.0 && p.solver == PressureSolver::Wcsph {
             return Err(invalid("pressure.shifting", "applies to eisph and isph (wcsph has δ-SPH diffusion)"));
         }

@@ -249,6 +249,13 @@ fn table() -> Vec<Row> {
         ),
         row(DB2, &[("alpha = 2.0e-5", "alpha = 5.0")], STRESS, &["pressure.alpha", "0 … 1"], Some("alpha = 5.0")),
         row(DB2, &[("alpha = 2.0e-5", "alpha = nan")], CHECK, &["pressure.alpha"], Some("alpha = nan")),
+        row(
+            DB2,
+            &[("alpha = 2.0e-5", "alpha = 2.0e-5\nshifting_surface = 1.0")],
+            CHECK,
+            &["pressure.shifting_surface", "pressure.shifting > 0"],
+            Some("shifting_surface ="),
+        ),
         row(DB2, &[("end_time_s = 0.3", "end_time_s = inf")], RUN, &["simulation.end_time_s"], Some("end_time_s =")),
         row(
             DB2,
