@@ -11,8 +11,38 @@
 //! surface zone (∇·r_i < 0.98 of it, or a water neighbour's ⟨ρ⟩ < β ρ0):
 //!              δr_i = −D_i (I − n_i ⊗ n_i) ∇C_i,  n_i = ∇ρ_i/|∇ρ_i|,
 //!              ∇ρ_i = Σ_water j V (⟨ρ_j⟩ − ⟨ρ_i⟩) ∇W_ij
+//! surface row with the spacing shift B > 0 (`shifting_surface`; B = 0: δr_i = 0 there):
+//!              δr_i = ½ B K D_i P_i (I − s_i ⊗ s_i) Σ_j∈R_i (dx − r_ij) r_ij/r_ij,
+//!              s_i = −∇C_i/|∇C_i| (outward),
+//!              R_i: fluid j with r_ij < dx and |r_ij·s_i| < dx/2 (the row's close pairs),
+//!              K: ∇C = K ε for a particle displaced by ε on the rest lattice (0.48/dx²
+//!              for Wendland C2, h = 1.4 dx), so B = 1 is the interior's rate D K,
+//!              P_i: takes away the component along b_i = Σ_wall,dummy F r_ib (towards
+//!              the walls) when the push has one
 //! |δr_i| ≤ s_max dx
 //! ```
+//!
+//! Why the surface row has its own shift (cases/dam_break_2d_marrone, H/dx = 40, A = 20;
+//! `benches/particle_order.py --where`): of the 6.9 % of the fluid crowded in the worst
+//! snapshot, 5.3 % sat within a row of the free surface, 0.6 % in splash, 0.9 % inside;
+//! the crowded pairs lay along the surface (median |cos| of pair and normal 0.0–0.2 mid-run)
+//! and hardly approached (median relative normal speed ≈ 0). Surface particles have p = 0:
+//! where the surface contracts nothing holds them apart along it, and their ∇C, dominated
+//! by the cut-off support, is no measure of disorder. So only the row's close pairs push,
+//! each by its deficit dx − r: a row at the lattice spacing, the tip of a jet and the row
+//! beneath (|r·s| ≈ dx, the interior shift's) give nothing. B = 1 left 0.38 % crowded
+//! (0.27 % at H/dx = 80, 0.19 % on dam_break_2d) with the mean ⟨ρ⟩ within 0.986–1.017 ρ0;
+//! B = 0.5 0.38 %; B = 2 overshoots (two close neighbours, 2 D K > 1) and packed the fluid
+//! by 13 %. The normal from ∇⟨ρ⟩ (0.38 % but ⟨ρ⟩ down to 0.96 ρ0; 0.94 % at B = 0.5) or from
+//! ∇C without the neighbours closer than 0.9 dx (0.9 %, the fluid expanded by 7 %) did worse
+//! than ∇C itself, though a crowding neighbour tilts it. Without P_i the push (tangential,
+//! or for splash in full) put a fluid particle through the floor at the front's tip: δr
+//! bypasses the wall guard, which limits u. Left out of the walls' supports altogether
+//! (0.66 %) or parting pairs to 0.75 dx only, the sensors did no better. It is off by
+//! default: every form measured raised the Marrone case's De Courcy sensor RMS over
+//! 2.5 ≤ t√(g/H) ≤ 7 (B = 1: P1 0.108 → 0.143 ρgH, P2 0.107 → 0.141; B = 0.5: 0.135 and
+//! 0.140, P1's first peak 3.00 against 2.30) beyond tests/dam_break.rs's bounds, and on
+//! dam_break_2d it moved the front's lead (a/10: 0.085 → 0.12; error 0.033 → 0.045).
 //!
 //! Why the surface is treated so (each measured on cases/dam_break_2d_marrone, README
 //! "Particle shifting"): ∇C at the surface row is dominated by the cut-off support and
@@ -45,6 +75,11 @@ pub struct Shifting {
     pub coefficient: f64,
     /// The largest shift of one step over dx.
     pub max_over_dx: f64,
+    /// B of the surface row's spacing shift (0: the surface row stays): the share of the
+    /// interior's restoring rate D K with which surface-row pairs closer than dx part along
+    /// the surface.
+    #[serde(default)]
+    pub surface: f64,
 }
 
 /// What the correction stage needs of [`Shifting`], in lengths of the run.
@@ -63,6 +98,11 @@ pub struct ShiftConstants {
     pub rho0: f64,
     /// β ρ0: below it a particle is free surface (as the pressure sweep takes it).
     pub surface_rho: f64,
+    /// ½ B K: K the restoring stiffness of ∇C on the rest lattice (∇C = K ε for a
+    /// particle displaced by ε) [1/m²]; 0: the surface row stays.
+    pub row_stiffness: f64,
+    /// dx [m]: the spacing the surface row is restored to.
+    pub dx: f64,
 }
 
 /// The share of a full neighbourhood's ∇·r below which a particle is taken to be within
@@ -88,7 +128,20 @@ impl ShiftConstants {
                 spread -= volume * kernel.f(r2.sqrt()) * r2;
             }
         }
+        // K from a particle displaced by ε along the first axis: ∇C = Σ_j V F r_ij
+        let eps = 1e-3 * dx;
+        let mut grad = 0.0;
+        for k in 0..side.pow(dim as u32) {
+            let x: Vec<f64> = (0..dim).map(|a| ((k / side.pow(a as u32)) % side - reach) as f64 * dx).collect();
+            let r: Vec<f64> = x.iter().enumerate().map(|(a, v)| if a == 0 { eps - v } else { -v }).collect();
+            let d = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if x.iter().any(|v| *v != 0.0) && d < kernel.support() {
+                grad += volume * kernel.f(d) * r[0];
+            }
+        }
         Self {
+            row_stiffness: 0.5 * s.surface * grad / eps,
+            dx,
             coefficient_h: s.coefficient * kernel.h(),
             max_step: s.max_over_dx * dx,
             volume,
@@ -106,12 +159,14 @@ pub(crate) struct ShiftSums<const D: usize> {
     /// −Σ_j F r²: ∇·r over V.
     spread: f64,
     near_surface: bool,
+    /// Σ_b F r_ib over wall and dummy neighbours: towards the walls.
+    boundary: Vector<D>,
 }
 
 impl<const D: usize> ShiftSums<D> {
     #[inline]
     pub(crate) fn new() -> Self {
-        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, spread: 0.0, near_surface: false }
+        Self { grad_c: Vector::ZERO, grad_rho: Vector::ZERO, spread: 0.0, near_surface: false, boundary: Vector::ZERO }
     }
 
     /// Neighbour j at r = x_i − x_j with F(|r|), its kind and ⟨ρ_j⟩, of particle i with ⟨ρ_i⟩.
@@ -123,15 +178,26 @@ impl<const D: usize> ShiftSums<D> {
         if kind.is_water() {
             self.grad_rho += r * (f * (rho_j - rho_i));
             self.near_surface |= rho_j < s.surface_rho;
+        } else {
+            self.boundary += r * f;
         }
     }
 
-    /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt.
+    /// δr_i of a fluid particle with ⟨ρ_i⟩ = `rho` moving at `speed` over Δt; its
+    /// neighbours (r_ij in list order, their indices and the kinds) for the surface row.
     #[inline]
-    pub(crate) fn shift(self, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<D> {
+    pub(crate) fn shift(
+        self,
+        s: &ShiftConstants,
+        (rho, speed, dt): (f64, f64, f64),
+        (r, js, kind): (&[Vector<D>], &[u32], &[Kind]),
+    ) -> Vector<D> {
         let spread = self.spread * s.volume;
         if rho < s.surface_rho || spread < SURFACE_ROW * s.zone_spread / SURFACE_ZONE {
-            return Vector::ZERO;
+            if s.row_stiffness == 0.0 {
+                return Vector::ZERO;
+            }
+            return self.row_shift(s, speed * dt, (r, js, kind));
         }
         let mut g = self.grad_c * s.volume;
         if self.near_surface || spread < s.zone_spread {
@@ -146,6 +212,32 @@ impl<const D: usize> ShiftSums<D> {
         let len = dr.norm();
         if len > s.max_step { dr * (s.max_step / len) } else { dr }
     }
+
+    /// δr_i of a surface-row particle: its close row neighbours push it along the surface.
+    fn row_shift(&self, s: &ShiftConstants, travel: f64, (r, js, kind): (&[Vector<D>], &[u32], &[Kind])) -> Vector<D> {
+        let outward = -self.grad_c;
+        let n2 = outward.norm2();
+        if n2 == 0.0 {
+            return Vector::ZERO;
+        }
+        let n = outward * (1.0 / n2.sqrt());
+        let mut push = Vector::ZERO;
+        for (&r, &j) in r.iter().zip(js) {
+            let d2 = r.norm2();
+            if kind[j as usize] == Kind::Fluid && d2 < s.dx * s.dx && d2 > 0.0 && r.dot(n).abs() < 0.5 * s.dx {
+                let d = d2.sqrt();
+                push += r * ((s.dx - d) / d);
+            }
+        }
+        push -= n * push.dot(n);
+        let into_wall = self.boundary.dot(push);
+        if into_wall > 0.0 {
+            push -= self.boundary * (into_wall / self.boundary.norm2()); // the wall guard acts on u only
+        }
+        let dr = push * (s.coefficient_h * travel * s.row_stiffness);
+        let len = dr.norm();
+        if len > s.max_step { dr * (s.max_step / len) } else { dr }
+    }
 }
 
 #[cfg(test)]
@@ -155,7 +247,7 @@ mod tests {
     use crate::params::{Params, PressureModel, TimeStepPolicy};
     use crate::stages::{Constants, WallPressure};
 
-    fn constants() -> (Constants, ShiftConstants, f64) {
+    fn constants_with(surface: f64) -> (Constants, ShiftConstants, f64) {
         let p = Params {
             dx: 0.01,
             h_over_dx: 1.4,
@@ -178,9 +270,31 @@ mod tests {
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         };
         let c = p.constants(2);
-        let s =
-            ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2 }, &c.kernel, p.dx, 2, (p.rho0, p.beta));
+        let s = ShiftConstants::new(
+            &Shifting { coefficient: 2.0, max_over_dx: 0.2, surface },
+            &c.kernel,
+            p.dx,
+            2,
+            (p.rho0, p.beta),
+        );
         (c, s, p.dx)
+    }
+
+    fn constants() -> (Constants, ShiftConstants, f64) {
+        constants_with(0.0)
+    }
+
+    /// A particle's sums and its fluid neighbours' r_ij, as the correction stage has them.
+    struct Near {
+        sums: ShiftSums<2>,
+        r: Vec<Vector<2>>,
+    }
+
+    impl Near {
+        fn shift(self, s: &ShiftConstants, rho: f64, speed: f64, dt: f64) -> Vector<2> {
+            let (js, kind): (Vec<u32>, Vec<Kind>) = (0..self.r.len()).map(|j| (j as u32, Kind::Fluid)).unzip();
+            self.sums.shift(s, (rho, speed, dt), (&self.r, &js, &kind))
+        }
     }
 
     /// The sums of particle `xi` over the lattice points `others`, all at ⟨ρ⟩ = `rho(x)`.
@@ -190,15 +304,16 @@ mod tests {
         xi: Vector<2>,
         others: &[Vector<2>],
         rho: &dyn Fn(Vector<2>) -> f64,
-    ) -> ShiftSums<2> {
-        let mut s = ShiftSums::new();
+    ) -> Near {
+        let mut near = Near { sums: ShiftSums::new(), r: Vec::new() };
         for &xj in others {
             let r = xi - xj;
             if r.norm2() > 0.0 && r.norm() < c.kernel.support() {
-                s.add(sc, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+                near.sums.add(sc, (r, c.kernel.f(r.norm())), Kind::Fluid, (rho(xj), rho(xi)));
+                near.r.push(r);
             }
         }
-        s
+        near
     }
 
     fn lattice(dx: f64, n: i32, top: i32) -> Vec<Vector<2>> {
@@ -229,7 +344,7 @@ mod tests {
             sums(&c, &s, x, &others, &rho)
         };
         let top = Vector([0.0, 0.0]);
-        assert!(beside(top, None).grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
+        assert!(beside(top, None).sums.grad_c[1] < 0.0, "a plain Fickian shift would lift it out");
         for crowd in [None, Some(Vector([0.4 * dx, 0.0])), Some(Vector([0.0, -0.4 * dx]))] {
             assert_eq!(beside(top, crowd).shift(&s, rho(top), 1.0, 1e-3), Vector::ZERO, "surface row, {crowd:?}");
         }
@@ -244,6 +359,40 @@ mod tests {
         assert!(dr[1] > 0.0 && dr[0].abs() < 1e-9 * dx, "away from the crowding, across: {dr:?}");
     }
 
+    /// With `shifting_surface` the surface row parts from its close row neighbours along the
+    /// surface (perpendicular to ∇C) and nothing else: not on the lattice, not for a
+    /// neighbour beneath, never towards a wall.
+    #[test]
+    fn the_surface_row_parts_along_the_surface_from_close_row_neighbours() {
+        let (c, s, dx) = constants_with(1.0);
+        let pts = lattice(dx, 12, 0);
+        let rho = |x: Vector<2>| c.rho0 * (1.0 - 0.05 * (x[1] / dx + 2.0).max(0.0));
+        let top = Vector([0.0, 0.0]);
+        let others = |crowd: &[Vector<2>]| {
+            let mut o: Vec<_> = pts.iter().copied().filter(|y| y.norm2() > 0.0).collect();
+            o.extend_from_slice(crowd);
+            o
+        };
+        let at = |crowd: &[Vector<2>]| sums(&c, &s, top, &others(crowd), &rho).shift(&s, rho(top), 1.0, 1e-3);
+        assert_eq!(at(&[]), Vector::ZERO, "a row at the lattice spacing stays");
+        let crowd = [Vector([0.4 * dx, 0.0])];
+        let dr = at(&crowd);
+        assert!(dr[0] < 0.0, "away from the crowding, along the row: {dr:?}");
+        let g = sums(&c, &s, top, &others(&crowd), &rho).sums.grad_c;
+        assert!(dr.dot(g).abs() < 1e-9 * dr.norm() * g.norm(), "nothing along the normal −∇C: {dr:?}");
+        assert!(dr[1].abs() < 0.5 * dr[0].abs(), "which the crowding tilts a little: {dr:?}");
+        assert!(dr.norm() <= s.max_step * (1.0 + 1e-12));
+        let dr = at(&[Vector([0.0, -0.4 * dx])]);
+        assert!(dr.norm() < 1e-9 * dx, "a neighbour beneath is the interior's to order: {dr:?}");
+        // a wall particle to the left: the push towards it is taken away
+        let mut near = sums(&c, &s, top, &others(&[]), &rho);
+        near.sums.add(&s, (Vector([dx, 0.0]), c.kernel.f(dx)), Kind::Wall, (c.rho0, rho(top)));
+        near.sums.add(&s, (Vector([-0.4 * dx, 0.0]), c.kernel.f(0.4 * dx)), Kind::Fluid, (rho(top), rho(top)));
+        near.r.push(Vector([-0.4 * dx, 0.0]));
+        let dr = near.shift(&s, rho(top), 1.0, 1e-3);
+        assert!(dr[0] >= -1e-12 * dx, "not towards the wall: {dr:?}");
+    }
+
     /// A particle displaced by ε from its lattice site feels ∇C = K ε with K = 0.48/dx²
     /// (Wendland C2, h = 1.4 dx, lattice-normalised): the shift −D ∇C restores it without
     /// overshoot while D K < 1, i.e. A h |u| Δt < 2.1 dx² (A = 20 at Marrone's H/dx = 40:
@@ -254,7 +403,7 @@ mod tests {
         let mut pts = lattice(dx, 6, 6);
         pts.retain(|x| x.norm2() > 0.0);
         let eps = 1e-3 * dx;
-        let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).grad_c * s.volume;
+        let g = sums(&c, &s, Vector([eps, 0.0]), &pts, &|_| c.rho0).sums.grad_c * s.volume;
         let k = g[0] / eps * dx * dx;
         assert!((0.45..0.51).contains(&k), "K = {k:.4}/dx²");
         assert!(g[1].abs() < 1e-9 * g[0]);

@@ -183,6 +183,7 @@ const KEYS: [Key; 14] = [
     Key { name: "sweeps", table: "pressure", field: "sweeps", kind: ValueKind::Int },
     Key { name: "sweep_tolerance", table: "pressure", field: "sweep_tolerance", kind: ValueKind::Float },
     Key { name: "shifting", table: "pressure", field: "shifting", kind: ValueKind::Float },
+    Key { name: "shifting_surface", table: "pressure", field: "shifting_surface", kind: ValueKind::Float },
     Key { name: "alpha", table: "pressure", field: "alpha", kind: ValueKind::Float },
     Key { name: "beta", table: "pressure", field: "beta", kind: ValueKind::Float },
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },
