@@ -338,6 +338,9 @@ impl<'c, C: Comm + ?Sized, const D: usize> Run<'c, C, D> {
             Some(l) if same_grid => l.read_particles(|x| slices.owner(global.local_coords(x)) == rank)?,
             _ => owned_part(&built.particles, &global, &slices, rank),
         };
+        // the whole initial state is not needed past this rank's part (nor held while the
+        // lists are first built, the peak of the run)
+        drop(std::mem::take(&mut built.particles));
         let walls = Walls::new(scene, &built.params, domain, built.walls.site().cloned().map(Arc::new));
         let (wall_set, mut growth) = (built.walls, built.growth);
         let mut solver = Solver::unprepared(built.params, mine, Vector::ZERO, domain.lo, domain.hi);

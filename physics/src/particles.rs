@@ -183,6 +183,15 @@ pub enum PackError {
     Invalid,
 }
 
+/// Gives back the capacity beyond an eighth over a vector's length that growth by
+/// doubling leaves, keeping a sixteenth. Storage rebuilt every step at nearly the same size
+/// (fields, neighbour lists) reallocates rarely.
+pub fn shrink_slack<T>(v: &mut Vec<T>) {
+    if v.capacity() > v.len() + v.len() / 8 {
+        v.shrink_to(v.len() + v.len() / 16);
+    }
+}
+
 macro_rules! particle_fields {
     ($( $(#[$doc:meta])* $name:ident : $ty:ty ),* $(,)?) => {
         /// The persistent particle state, one `Vec` per field.
@@ -234,6 +243,17 @@ macro_rules! particle_fields {
                 Particle { $( $name: self.$name.swap_remove(i), )* }
             }
 
+            /// Makes room for `n` more particles in every field, without the slack of growth
+            /// by doubling.
+            pub fn reserve_exact(&mut self, n: usize) {
+                $( self.$name.reserve_exact(n); )*
+            }
+
+            /// [`shrink_slack`] of every field.
+            pub fn shrink_slack(&mut self) {
+                $( shrink_slack(&mut self.$name); )*
+            }
+
             /// Appends particles `range` of `other`.
             pub fn extend_from(&mut self, other: &Self, range: std::ops::Range<usize>) {
                 $( self.$name.extend_from_slice(&other.$name[range.clone()]); )*
@@ -246,6 +266,34 @@ macro_rules! particle_fields {
                     out.$name.clear();
                     out.$name.par_extend(order.par_iter().map(|&k| self.$name[k as usize]));
                 )*
+            }
+
+            /// Permutes particles `start..start + order.len()` in place as [`Self::gather_into`]
+            /// would (particle `start + k` becomes the one at `start + order[k]`), by the
+            /// permutation's cycles: no second copy of the fields, one bit of `done` per
+            /// particle. A sort of storage that is already nearly sorted moves little.
+            pub fn permute_in_place(&mut self, start: usize, order: &[u32], done: &mut Vec<u64>) {
+                done.clear();
+                done.resize(order.len().div_ceil(64), 0);
+                for k in 0..order.len() {
+                    if done[k / 64] >> (k % 64) & 1 != 0 {
+                        continue;
+                    }
+                    done[k / 64] |= 1 << (k % 64);
+                    let mut src = order[k] as usize;
+                    if src == k {
+                        continue;
+                    }
+                    let first = self.get(start + k);
+                    let mut at = k;
+                    while src != k {
+                        $( self.$name[start + at] = self.$name[start + src]; )*
+                        at = src;
+                        done[at / 64] |= 1 << (at % 64);
+                        src = order[at] as usize;
+                    }
+                    $( self.$name[start + at] = first.$name; )*
+                }
             }
 
             /// Bytes of one particle's persistent state when packed.
@@ -364,6 +412,30 @@ mod tests {
         assert_eq!(ids, vec![4, 2, 0, 1, 3]);
         for i in 0..5 {
             assert_eq!(out.get(i), particle(ids[i]));
+        }
+    }
+
+    #[test]
+    fn permute_in_place_is_the_gather() {
+        let mut ps = Particles::<2>::default();
+        for id in 0..200 {
+            ps.push(particle(id));
+        }
+        // a permutation of particles 50..200 (37 is prime to 150) with cycles of several
+        // lengths, then the same with fixed points
+        for order in [
+            (0..150u32).map(|k| (k * 37 + 11) % 150).collect::<Vec<u32>>(),
+            (0..150u32).map(|k| if k < 100 { (k * 37) % 100 } else { k }).collect(),
+        ] {
+            let (mut part, mut gathered) = (Particles::default(), Particles::default());
+            part.extend_from(&ps, 50..200);
+            part.gather_into(&order, &mut gathered);
+            let (mut whole, mut done) = (ps.clone(), Vec::new());
+            whole.permute_in_place(50, &order, &mut done);
+            assert_eq!(whole.id[..50], ps.id[..50]);
+            for k in 0..150 {
+                assert_eq!(whole.get(50 + k), gathered.get(k), "particle {k}");
+            }
         }
     }
 

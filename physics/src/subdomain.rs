@@ -40,7 +40,8 @@ pub struct Subdomain<const D: usize> {
     keys: Vec<u32>,
     counts: Vec<u32>,
     order: Vec<u32>,
-    spare: Particles<D>,
+    /// One bit per particle: the cycles of the sort's permutation already applied.
+    done: Vec<u64>,
     recv_maps: Vec<Vec<u32>>,
 }
 
@@ -66,7 +67,7 @@ impl<const D: usize> Subdomain<D> {
             keys: Vec::new(),
             counts: Vec::new(),
             order: Vec::new(),
-            spare: Particles::default(),
+            done: Vec::new(),
             recv_maps: Vec::new(),
         }
     }
@@ -181,8 +182,7 @@ impl<const D: usize> Subdomain<D> {
         counting_sort(&self.keys, 2 * n_cells, &mut self.counts, &mut self.order, 0);
         let n_interior = self.keys.iter().filter(|&&k| (k as usize) < n_cells).count();
         sort_runs_by_id(&mut self.order, &self.cell_of, &self.particles.id);
-        self.particles.gather_into(&self.order, &mut self.spare);
-        std::mem::swap(&mut self.particles, &mut self.spare);
+        self.particles.permute_in_place(0, &self.order, &mut self.done);
         self.keys.clear();
         self.keys.extend(self.order.iter().map(|&k| self.cell_of[k as usize]));
         std::mem::swap(&mut self.keys, &mut self.cell_of);
@@ -195,32 +195,33 @@ impl<const D: usize> Subdomain<D> {
     /// the storage index of each received particle ([`Self::recv_maps`]), so later field
     /// exchanges in the same order land in the right place.
     pub fn attach_halo(&mut self, parts: &[Particles<D>]) {
-        self.particles.truncate(self.n_owned);
-        let mut halo = Particles::<D>::default();
+        let base = self.n_owned;
+        self.particles.truncate(base);
         let mut offsets = Vec::with_capacity(parts.len() + 1);
+        self.particles.reserve_exact(parts.iter().map(Particles::len).sum());
         for p in parts {
-            offsets.push(halo.len());
-            halo.extend_from(p, 0..p.len());
+            offsets.push(self.particles.len() - base);
+            self.particles.extend_from(p, 0..p.len());
         }
-        offsets.push(halo.len());
+        offsets.push(self.particles.len() - base);
         let grid = &self.grid;
-        let cells: Vec<u32> = halo.pos.iter().map(|&x| grid.cell_of(x) as u32).collect();
-        let mut order = vec![0u32; halo.len()];
-        counting_sort(&cells, grid.n_cells(), &mut self.counts, &mut order, 0);
-        sort_runs_by_id(&mut order, &cells, &halo.id);
-        let mut sorted = Particles::default();
-        halo.gather_into(&order, &mut sorted);
+        self.keys.clear();
+        self.keys.extend(self.particles.pos[base..].iter().map(|&x| grid.cell_of(x) as u32));
+        self.order.clear();
+        self.order.resize(self.keys.len(), 0);
+        counting_sort(&self.keys, grid.n_cells(), &mut self.counts, &mut self.order, 0);
+        sort_runs_by_id(&mut self.order, &self.keys, &self.particles.id[base..]);
+        self.particles.permute_in_place(base, &self.order, &mut self.done);
+        self.cell_of.truncate(base);
+        self.cell_of.extend(self.order.iter().map(|&t| self.keys[t as usize]));
         // position in the sorted halo of each received particle
-        let mut at = vec![0u32; order.len()];
-        for (k, &t) in order.iter().enumerate() {
-            at[t as usize] = k as u32;
+        for (k, &t) in self.order.iter().enumerate() {
+            self.keys[t as usize] = k as u32;
         }
-        let base = self.n_owned as u32;
+        let at = &self.keys;
+        let base = base as u32;
         self.recv_maps =
             (0..parts.len()).map(|l| at[offsets[l]..offsets[l + 1]].iter().map(|&k| base + k).collect()).collect();
-        self.particles.extend_from(&sorted, 0..sorted.len());
-        self.cell_of.truncate(self.n_owned);
-        self.cell_of.extend(order.iter().map(|&t| cells[t as usize]));
     }
 
     /// Per link of the last [`Self::attach_halo`], the storage indices of the particles
@@ -232,6 +233,7 @@ impl<const D: usize> Subdomain<D> {
     /// The cell table, the neighbour lists of owned particles against all stored ones, and
     /// the dummy → wall links.
     pub fn build_lists(&mut self, support2: f64) {
+        self.particles.shrink_slack();
         self.cells.rebuild(self.grid.n_cells(), &self.cell_of);
         self.mark_wet_cells();
         self.rebuild_blocks(support2);
@@ -346,8 +348,8 @@ impl<const D: usize> Subdomain<D> {
         let flags = |v: &Vec<bool>| v.capacity();
         let mut m = self.particles.field_bytes();
         m.extend([
-            // the sort's second copy of every field (swapped with the particles each sort)
-            ("sort buffer", self.spare.field_bytes().iter().map(|f| f.1).sum()),
+            // the sort permutes in place: one bit per particle
+            ("sort buffer", 8 * self.done.capacity()),
             (
                 "neighbour lists",
                 self.blocks.iter().map(|b| b.bytes()).sum::<usize>()
