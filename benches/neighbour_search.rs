@@ -12,9 +12,9 @@
 //!   ([`Subdomain::sort_owned`]: cell keys, counting sort by cell, id order inside cells,
 //!   gather of every field) from sorted storage, from the builder's order (the first
 //!   step) and from a random permutation (worst case for the gather);
-//! - `build_lists`: the rest of a rebuild ([`Subdomain::build_lists`]: cell table, CSR
+//! - `build_lists`: the rest of a rebuild ([`Subdomain::build_lists`]: cell table,
 //!   neighbour lists, dummy → wall links);
-//! - `csr_lists`: the CSR neighbour lists alone ([`BlockNeighbours::rebuild`] over the
+//! - `csr_lists`: the neighbour lists alone ([`BlockNeighbours::rebuild`] over the
 //!   subdomain's blocks, serial or parallel as the subdomain runs them);
 //! - `cell_table`: the cell table alone ([`CellTable::rebuild`]);
 //! - `query/indices` and `query/r2`: one pass over every neighbour list summing the
@@ -27,7 +27,7 @@
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use eisph_physics::geometry::{Aabb, Builder, wall_layers};
-use eisph_physics::neighbours::{BlockNeighbours, CellGrid, CellTable};
+use eisph_physics::neighbours::{BlockNeighbours, CellGrid, CellTable, RebuildScratch};
 use eisph_physics::subdomain::Subdomain;
 use eisph_physics::{Kernel, KernelKind, Kind, Particles, Vector};
 use eisph_runtime::stage::for_blocks;
@@ -183,8 +183,9 @@ fn time(f: impl FnOnce()) -> Duration {
 /// stages' block loop.
 fn query<const D: usize>(sub: &Subdomain<D>, out: &mut [f64], term: &(impl Fn(usize, usize) -> f64 + Sync)) {
     for_blocks(sub.parallel(), sub.blocks(), 0, out, &|b: &BlockNeighbours, out: &mut [f64]| {
+        let mut list = Vec::new();
         for (li, i) in b.range().enumerate() {
-            out[li] = b.of(li).iter().map(|&j| term(i, j as usize)).sum();
+            out[li] = b.decode(li, &mut list).iter().map(|&j| term(i, j as usize)).sum();
         }
     });
 }
@@ -244,15 +245,16 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
     let ranges: Vec<Range<usize>> = sub.blocks().iter().map(BlockNeighbours::range).collect();
     let mut lists = sub.blocks().to_vec();
     let (grid, cells, cell_of, pos) = (sub.grid(), sub.cells(), sub.cell_of(), &sub.particles.pos);
-    let build = |(b, r): (&mut BlockNeighbours, &Range<usize>)| {
-        b.rebuild(r.clone(), grid, cells, cell_of, pos, support2, |_| false)
+    let build = |scratch: &mut RebuildScratch, (b, r): (&mut BlockNeighbours, &Range<usize>)| {
+        b.rebuild(r.clone(), (grid, cells, cell_of), pos, support2, |_| false, scratch)
     };
     let m = timed(&mut group, "csr_lists", || {
         time(|| {
             if sub.parallel() {
-                lists.par_iter_mut().zip(ranges.par_iter()).for_each(build);
+                lists.par_iter_mut().zip(ranges.par_iter()).for_each_init(RebuildScratch::default, build);
             } else {
-                lists.iter_mut().zip(ranges.iter()).for_each(build);
+                let mut scratch = RebuildScratch::default();
+                lists.iter_mut().zip(ranges.iter()).for_each(|b| build(&mut scratch, b));
             }
         })
     });

@@ -241,8 +241,9 @@ impl<const D: usize> Isph<'_, D> {
         }
         let ps = &self.sub.particles;
         let parent = self.sub.parent_index();
-        let wet = |b: &BlockNeighbours, li: usize, i: usize| {
-            ps.kind[i] == Kind::Fluid || b.of(li).iter().any(|&j| ps.kind[j as usize] == Kind::Fluid)
+        let mut list = Vec::new();
+        let mut wet = |b: &BlockNeighbours, li: usize, i: usize| {
+            ps.kind[i] == Kind::Fluid || b.decode(li, &mut list).iter().any(|&j| ps.kind[j as usize] == Kind::Fluid)
         };
         // active rows of owned fluid and wall particles
         for b in self.sub.blocks() {
@@ -279,11 +280,13 @@ impl<const D: usize> Isph<'_, D> {
         let mirrored = |i: usize, j: usize| mirror && ps.kind[i] == Kind::Fluid && ps.kind[j] != Kind::Fluid;
         let fill = |(cache, b): (&mut Vec<f64>, &BlockNeighbours)| {
             cache.clear();
+            let mut list = Vec::new();
             for (li, i) in b.range().enumerate() {
+                let js = b.decode(li, &mut list);
                 if extrapolated(i) {
                     // ω_wf = W_wf / Σ_f W_wf over fluid neighbours, 0 for the others
                     let start = cache.len();
-                    for &j in b.of(li) {
+                    for &j in js {
                         let j = j as usize;
                         let fluid = ps.kind[j] == Kind::Fluid;
                         cache.push(if fluid { kernel.w((ps.pos[i] - ps.pos[j]).norm()) } else { 0.0 });
@@ -294,7 +297,7 @@ impl<const D: usize> Isph<'_, D> {
                     }
                     continue;
                 }
-                for &j in b.of(li) {
+                for &j in js {
                     let j = j as usize;
                     let r2 = (ps.pos[i] - ps.pos[j]).norm2();
                     cache.push(if mirrored(i, j) { 0.0 } else { c.laplacian_weight(r2, kernel.f(r2.sqrt())) });
@@ -306,13 +309,15 @@ impl<const D: usize> Isph<'_, D> {
             None => k.a.par_iter_mut().zip(blocks).for_each(fill),
         }
         let (source, vel_star, dt) = (self.source, self.vel_star, self.dt);
+        let mut list = Vec::new();
         for (b, cache) in blocks.iter().zip(&k.a) {
             let mut at = 0;
             for (li, i) in b.range().enumerate() {
                 let (mut sum_a, mut shift) = (0.0, 0.0);
+                let js = b.decode(li, &mut list);
                 if extrapolated(i) {
-                    let into_wall = -stages::wall_normal(&c, b, li, &ps.kind, &ps.pos);
-                    for &j in b.of(li) {
+                    let into_wall = -stages::wall_normal(&c, js, i, &ps.kind, &ps.pos);
+                    for &j in js {
                         let j = j as usize;
                         if cache[at] != 0.0 {
                             let a = stages::mirror_acceleration(&c, into_wall, vel_star[j], g, dt);
@@ -325,7 +330,7 @@ impl<const D: usize> Isph<'_, D> {
                 }
                 let mut sum_mirrored = 0.0;
                 let (mut offset, mut towards_wall) = (Vector::<D>::ZERO, Vector::<D>::ZERO);
-                for &j in b.of(li) {
+                for &j in js {
                     let j = j as usize;
                     let mut a = cache[at];
                     at += 1;
@@ -387,9 +392,9 @@ impl<const D: usize> Isph<'_, D> {
         }
         let (active, diag, kind, xs) = (&k.active, &k.diag, &ps.kind, &x);
         let row = |((b, cache), out): ((&BlockNeighbours, &Vec<f64>), &mut [f64])| {
-            let mut at = 0;
+            let (mut at, mut buf) = (0, Vec::new());
             for (li, i) in b.range().enumerate() {
-                let list = b.of(li);
+                let list = if kind[i] == Kind::Dummy { &[][..] } else { b.decode(li, &mut buf) };
                 out[li] = match kind[i] {
                     Kind::Dummy => 0.0,
                     _ if active[i] > 0.0 => {

@@ -17,6 +17,7 @@ pub mod isph;
 pub mod kernel;
 pub mod lattice;
 pub mod neighbours;
+pub mod outputs;
 pub(crate) mod pairs;
 pub mod params;
 pub mod particles;

@@ -1,4 +1,4 @@
-//! Cell-linked neighbour search with CSR neighbour lists in a deterministic order.
+//! Cell-linked neighbour search with neighbour lists in a deterministic order.
 //!
 //! The cell grid is global: edge ≥ r_c, aligned to the scene origin, so that every
 //! subdomain of any decomposition sees the same cells. A subdomain keeps the box of cells
@@ -11,6 +11,7 @@
 //! keep each cell's particles contiguous and sorted by id (the subdomain's sort does this);
 //! then the list, and every sum taken over it, is the same on any decomposition.
 
+use crate::particles::shrink_slack;
 use crate::vector::Vector;
 use std::ops::Range;
 
@@ -196,18 +197,36 @@ impl eisph_runtime::stage::Block for BlockNeighbours {
     }
 }
 
-/// Neighbour lists (CSR) of one block of consecutive stored particles.
+/// Neighbour lists of one block of consecutive stored particles, as candidates per cell
+/// run and a bit per candidate per particle.
+///
+/// The particles of a run (consecutive particles of one cell) share one candidate list:
+/// the particles of the adjacent cells within r_c of the run's bounding box, in cell
+/// order and by id inside a cell. Each particle keeps a mask of one bit per candidate, set
+/// for the candidates within r_c of it other than itself. Its neighbours are its set bits
+/// in candidate order — the order a list compacted cell by cell would have — at about a
+/// third of a u32 list's bytes (~240 candidates shared by the ~20 particles of a 3-D cell,
+/// four u64 words per particle, against ~80 u32). [`Self::decode`] writes them out into a
+/// buffer a stage reuses for every particle of its pass.
 #[derive(Clone, Debug, Default)]
 pub struct BlockNeighbours {
     range: Range<usize>,
-    offsets: Vec<u32>,
-    indices: Vec<u32>,
-    /// Scratch of the rebuild, kept so that rebuilding allocates nothing once warm:
-    /// candidate indices and their positions (axis by axis: all x, then all y, …).
+    /// Per particle: where its run's candidates start in `candidates`.
+    first: Vec<u32>,
+    /// Per particle (and one past the last): where its mask starts in `masks`; a particle
+    /// without a list (`skip` at the rebuild) has no words.
+    words: Vec<u32>,
     candidates: Vec<u32>,
+    /// Bit `b` of word `w` of a particle's mask: candidate `64 w + b` is a neighbour.
+    masks: Vec<u64>,
+}
+
+/// Scratch of [`BlockNeighbours::rebuild`], one per worker (not per block: the blocks'
+/// lists outlive a rebuild, this does not): the candidates' positions of one run (axis by
+/// axis: all x, then all y, …) and a particle's squared distances to them.
+#[derive(Clone, Debug, Default)]
+pub struct RebuildScratch {
     candidate_pos: Vec<f64>,
-    /// The kept candidates of one particle, and its squared distances to all candidates.
-    kept: Vec<u32>,
     r2: Vec<f64>,
 }
 
@@ -217,51 +236,74 @@ impl BlockNeighbours {
         self.range.clone()
     }
 
-    /// Neighbours of the block's `local`-th particle (global index `range.start + local`),
-    /// excluding the particle itself, in deterministic order.
+    /// The mask words of the block's `local`-th particle and its run's candidates (which
+    /// may run past the run's: no bit is set there).
     #[inline]
-    pub fn of(&self, local: usize) -> &[u32] {
-        &self.indices[self.offsets[local] as usize..self.offsets[local + 1] as usize]
+    fn mask(&self, local: usize) -> (&[u64], &[u32]) {
+        let words = &self.masks[self.words[local] as usize..self.words[local + 1] as usize];
+        (words, &self.candidates[self.first[local] as usize..])
+    }
+
+    /// Neighbours of the block's `local`-th particle (global index `range.start + local`),
+    /// excluding the particle itself, in deterministic order: written to `buf` (cleared
+    /// first) and returned.
+    #[inline]
+    pub fn decode<'b>(&self, local: usize, buf: &'b mut Vec<u32>) -> &'b [u32] {
+        let (words, candidates) = self.mask(local);
+        buf.clear();
+        buf.reserve(64 * words.len());
+        for (w, &bits) in words.iter().enumerate() {
+            let at = &candidates[64 * w..];
+            let mut bits = bits;
+            while bits != 0 {
+                buf.push(at[bits.trailing_zeros() as usize]);
+                bits &= bits - 1;
+            }
+        }
+        buf
+    }
+
+    /// How many neighbours the block's `local`-th particle has.
+    #[inline]
+    pub fn count(&self, local: usize) -> usize {
+        self.mask(local).0.iter().map(|w| w.count_ones() as usize).sum()
     }
 
     /// Number of stored pairs.
     pub fn n_pairs(&self) -> usize {
-        self.indices.len()
+        self.masks.iter().map(|w| w.count_ones() as usize).sum()
     }
 
     /// Bytes held by the lists (capacity).
     pub fn bytes(&self) -> usize {
-        4 * (self.offsets.capacity() + self.indices.capacity() + self.candidates.capacity() + self.kept.capacity())
-            + 8 * (self.candidate_pos.capacity() + self.r2.capacity())
+        4 * (self.first.capacity() + self.words.capacity() + self.candidates.capacity()) + 8 * self.masks.capacity()
     }
 
     /// Rebuilds the lists of particles `range` against all stored particles; particles for
     /// which `skip(i)` holds get empty lists (dummies: no stage reads their neighbours).
     ///
     /// Consecutive particles of one cell share their candidates: the adjacent cells are
-    /// gathered once per run of a cell into contiguous buffers (indices, and the positions
-    /// axis by axis so that the distance loop vectorises), then each particle filters them
-    /// by distance without a branch per candidate. The order is the same as cell-by-cell:
-    /// cells in increasing order, particles by id.
+    /// gathered once per run of a cell (indices, and the positions axis by axis so that the
+    /// distance loop vectorises), pruned to those within r_c of the run's box, then each
+    /// particle sets its bits by distance without a branch per candidate. The order is the
+    /// same as cell-by-cell: cells in increasing order, particles by id.
     #[allow(clippy::too_many_arguments)]
     pub fn rebuild<const D: usize>(
         &mut self,
         range: Range<usize>,
-        grid: &CellGrid<D>,
-        table: &CellTable,
-        cell_of: &[u32],
+        (grid, table, cell_of): (&CellGrid<D>, &CellTable, &[u32]),
         pos: &[Vector<D>],
         support2: f64,
         skip: impl Fn(usize) -> bool,
+        scratch: &mut RebuildScratch,
     ) {
         self.range = range.clone();
-        self.offsets.clear();
-        self.indices.clear();
-        self.offsets.push(0);
-        let mut candidates = std::mem::take(&mut self.candidates);
-        let mut at = std::mem::take(&mut self.candidate_pos);
-        let mut kept = std::mem::take(&mut self.kept);
-        let mut r2 = std::mem::take(&mut self.r2);
+        self.first.clear();
+        self.words.clear();
+        self.candidates.clear();
+        self.masks.clear();
+        self.words.push(0);
+        let (at, r2) = (&mut scratch.candidate_pos, &mut scratch.r2);
         let mut i = range.start;
         while i < range.end {
             let cell = cell_of[i];
@@ -269,8 +311,10 @@ impl BlockNeighbours {
             while run_end < range.end && cell_of[run_end] == cell {
                 run_end += 1;
             }
+            let start = self.candidates.len();
             if (i..run_end).all(&skip) {
-                self.offsets.extend(std::iter::repeat_n(self.indices.len() as u32, run_end - i));
+                self.first.extend(std::iter::repeat_n(start as u32, run_end - i));
+                self.words.extend(std::iter::repeat_n(self.masks.len() as u32, run_end - i));
                 i = run_end;
                 continue;
             }
@@ -284,7 +328,7 @@ impl BlockNeighbours {
                     hi[a] = hi[a].max(x[a]);
                 }
             }
-            candidates.clear();
+            let candidates = &mut self.candidates;
             grid.for_each_adjacent(grid.coords(cell as usize), |c| {
                 for j in table.range(c) {
                     let x = pos[j];
@@ -298,36 +342,35 @@ impl BlockNeighbours {
                     }
                 }
             });
-            let n = candidates.len();
+            let run = &self.candidates[start..];
+            let n = run.len();
             at.clear();
             for a in 0..D {
-                at.extend(candidates.iter().map(|&j| pos[j as usize][a]));
+                at.extend(run.iter().map(|&j| pos[j as usize][a]));
             }
-            kept.resize(n, 0);
             r2.resize(n, 0.0);
             for k in i..run_end {
                 if !skip(k) {
-                    let len = within(pos[k], k as u32, (&candidates, &at), support2, &mut r2, &mut kept);
-                    self.indices.extend_from_slice(&kept[..len]);
+                    within(pos[k], k as u32, (run, at), support2, r2, &mut self.masks);
                 }
-                self.offsets.push(self.indices.len() as u32);
+                self.first.push(start as u32);
+                self.words.push(self.masks.len() as u32);
             }
             i = run_end;
         }
-        self.candidates = candidates;
-        self.candidate_pos = at;
-        self.kept = kept;
-        self.r2 = r2;
+        shrink_slack(&mut self.first);
+        shrink_slack(&mut self.words);
+        shrink_slack(&mut self.candidates);
+        shrink_slack(&mut self.masks);
     }
 }
 
-/// Writes to the front of `kept` the candidates (other than `me`) closer than √`support2`
-/// to `x`, in candidate order, and returns how many; `at` holds the candidates' positions
-/// axis by axis and `r2` is scratch of one per candidate. The squared distances are summed
-/// axis by axis over all candidates (a loop that vectorises, the same sum in the same
-/// order as per pair), then compacted eight at a time: a mask of their tests, nothing
-/// more when it is empty, else an unconditional store per candidate and a count that
-/// advances by its bit — no branch per candidate for a random neighbourhood to mispredict.
+/// Appends to `masks` the mask of the particle at `x` (storage index `me`): one bit per
+/// candidate closer than √`support2`, other than `me`, 64 to a word; `at` holds the
+/// candidates' positions axis by axis and `r2` is scratch of one per candidate. The
+/// squared distances are summed axis by axis over all candidates (a loop that vectorises,
+/// the same sum in the same order as per pair), then tested into the words without a
+/// branch per candidate.
 #[inline]
 fn within<const D: usize>(
     x: Vector<D>,
@@ -335,11 +378,11 @@ fn within<const D: usize>(
     (candidates, at): (&[u32], &[f64]),
     support2: f64,
     r2: &mut [f64],
-    kept: &mut [u32],
-) -> usize {
+    masks: &mut Vec<u64>,
+) {
     let n = candidates.len();
     if n == 0 {
-        return 0;
+        return;
     }
     for (a, column) in at.chunks_exact(n).enumerate() {
         let xa = x[a];
@@ -356,20 +399,13 @@ fn within<const D: usize>(
             }
         }
     }
-    let mut len = 0;
-    for (js, rs) in candidates.chunks(8).zip(r2.chunks(8)) {
-        let mut mask = 0u32;
+    for (js, rs) in candidates.chunks(64).zip(r2.chunks(64)) {
+        let mut word = 0u64;
         for (b, (&j, &r)) in js.iter().zip(rs).enumerate() {
-            mask |= u32::from((r < support2) & (j != me)) << b;
+            word |= u64::from((r < support2) & (j != me)) << b;
         }
-        if mask != 0 {
-            for (b, &j) in js.iter().enumerate() {
-                kept[len] = j;
-                len += ((mask >> b) & 1) as usize;
-            }
-        }
+        masks.push(word);
     }
-    len
 }
 
 /// The O(N²) oracle: indices of all particles within r_c of particle `i`, sorted by
@@ -417,10 +453,13 @@ mod tests {
         let mut table = CellTable::default();
         table.rebuild(grid.n_cells(), &cells);
         let mut nb = BlockNeighbours::default();
-        nb.rebuild(0..pos.len(), &grid, &table, &cells, &pos, support * support, |_| false);
+        let mut scratch = RebuildScratch::default();
+        nb.rebuild(0..pos.len(), (&grid, &table, &cells), &pos, support * support, |_| false, &mut scratch);
+        let mut buf = Vec::new();
         for i in 0..pos.len() {
+            assert_eq!(nb.count(i), nb.decode(i, &mut buf).len());
             assert_eq!(
-                nb.of(i),
+                nb.decode(i, &mut buf),
                 brute_force_neighbours(i, &grid, &pos, &ids, support * support).as_slice(),
                 "particle {i}"
             );

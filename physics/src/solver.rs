@@ -15,6 +15,7 @@ use crate::exchange::{Exchange, Field, Local};
 use crate::inflow::{Inflow, InflowTally};
 use crate::isph::{self, Krylov, SolveReport};
 use crate::neighbours::CellGrid;
+use crate::outputs::Optional;
 use crate::params::{Params, PressureModel};
 use crate::particles::{Kind, Particles};
 use crate::piston::MovingWalls;
@@ -102,18 +103,22 @@ impl Tally {
     }
 }
 
-/// Per-step scratch arrays, owned by the solver and reused every step.
+/// Per-step scratch arrays, owned by the solver and reused every step. Buffers whose
+/// lifetimes within a step do not overlap are one: `p_next` holds p/ρ² in the correction
+/// (after the last sweep) and `source` |a|² (after the pressure is found).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Scratch<const D: usize> {
     pub(crate) vel_star: Vec<Vector<D>>,
+    /// B, then in the correction |a|² of each fluid particle.
     pub(crate) source: Vec<f64>,
+    /// The next sweep's p, then in the correction p/ρ² of every stored particle.
     pub(crate) p_next: Vec<f64>,
-    /// p/ρ² of every stored particle, for the correction.
-    pub(crate) p_over_rho2: Vec<f64>,
+    /// WCSPH: the acceleration (empty for the other models).
     pub(crate) acc: Vec<Vector<D>>,
     /// Normal speed the wall guard took from each fluid particle this step.
     pub(crate) guard: Vec<f64>,
-    /// Particle shift of each fluid particle this step ([`crate::shifting`]).
+    /// Particle shift of each fluid particle this step ([`crate::shifting`]; empty when
+    /// shifting is off).
     pub(crate) shift: Vec<Vector<D>>,
     /// WCSPH: the state at the start of the step.
     pub(crate) x0: Vec<Vector<D>>,
@@ -125,7 +130,7 @@ impl<const D: usize> Scratch<D> {
     /// Bytes held by the scratch arrays (capacity).
     fn bytes(&self) -> usize {
         let vectors = [&self.vel_star, &self.acc, &self.shift, &self.x0, &self.u0];
-        let scalars = [&self.source, &self.p_next, &self.p_over_rho2, &self.guard, &self.rho0];
+        let scalars = [&self.source, &self.p_next, &self.guard, &self.rho0];
         8 * D * vectors.iter().map(|v| v.capacity()).sum::<usize>()
             + 8 * scalars.iter().map(|v| v.capacity()).sum::<usize>()
     }
@@ -514,13 +519,15 @@ impl<const D: usize> Solver<D> {
             r.exchange("neighbours", start, end);
         }
         let n = self.sub.particles.len();
+        let wcsph = self.params.wcsph().is_some();
+        let shifting = self.consts.shifting.is_some() && !wcsph;
         let s = &mut self.scratch;
         s.vel_star.resize(n, Vector::ZERO);
         s.source.resize(n, 0.0);
         s.p_next.resize(n, 0.0);
-        s.acc.resize(n, Vector::ZERO);
+        s.acc.resize(if wcsph { n } else { 0 }, Vector::ZERO);
         s.guard.resize(n, 0.0);
-        s.shift.resize(n, Vector::ZERO);
+        s.shift.resize(if shifting { n } else { 0 }, Vector::ZERO);
         Ok(())
     }
 
@@ -647,21 +654,22 @@ impl<const D: usize> Solver<D> {
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let (blocks, _, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho) = (&ps.kind, &ps.pos, &ps.rho);
-        stages::pressure_over_density2(&ps.p, rho, &mut self.scratch.p_over_rho2);
-        let (vel_star, p_over_rho2) = (&self.scratch.vel_star, &self.scratch.p_over_rho2);
+        let (kind, pos, rho, vel) = (&ps.kind, &ps.pos, &ps.rho, &mut ps.vel);
+        let s = &mut self.scratch;
+        stages::pressure_over_density2(&ps.p, rho, &mut s.p_next);
+        let (vel_star, p_over_rho2) = (&s.vel_star, &s.p_next);
+        let shift = Optional((!s.shift.is_empty()).then_some(&mut s.shift[..]));
         run.run(
             "correct",
             blocks,
-            ((&mut self.scratch.acc[..], &mut self.scratch.guard[..]), &mut self.scratch.shift[..]),
+            ((&mut vel[..], &mut s.source[..]), (&mut s.guard[..], shift)),
             &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p_over_rho2, vel_star, dt, out),
             None,
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })?;
         let n = self.sub.n_owned();
         let ps = &mut self.sub.particles;
-        let (vs, acc, guard, shift) =
-            (&self.scratch.vel_star, &self.scratch.acc, &self.scratch.guard, &self.scratch.shift);
+        let (accel2, guard, shift) = (&self.scratch.source, &self.scratch.guard, &self.scratch.shift);
         let mut tally = Tally::new(dt);
         let mut most = 0.0;
         for i in 0..n {
@@ -675,11 +683,9 @@ impl<const D: usize> Solver<D> {
                     tally.stats.guarded_most = Some((ps.id[i], most));
                 }
             }
-            let u = vs[i] + acc[i] * dt;
-            let a = (u - ps.vel[i]) * (1.0 / dt);
-            ps.vel[i] = u;
-            ps.pos[i] += u * dt + shift[i];
-            tally.add(i, u.norm2(), a.norm2(), true, c.mass);
+            let u = ps.vel[i];
+            ps.pos[i] += u * dt + shift.get(i).copied().unwrap_or(Vector::ZERO);
+            tally.add(i, u.norm2(), accel2[i], true, c.mass);
         }
         Ok(tally.finish(ps, self.steps, self.time, "non-finite velocity"))
     }

@@ -1,5 +1,6 @@
 //! The stages of one EISPH step (DESIGN §3, [A12], [O17]), each over one block of owned
-//! particles, reading neighbours from the block's CSR list.
+//! particles, reading neighbours from the block's lists ([`BlockNeighbours::decode`], once
+//! per particle and pass into a buffer the pass reuses).
 //!
 //! Notation: r_ij = x_i − x_j, ∇W_ij = ∇_i W(|r_ij|) = F(r) r_ij (F ≤ 0, see
 //! [`crate::kernel`]), m_j = ρ0 dx^D for every particle, η² = 0.01 h². W, F and a_ij are
@@ -56,6 +57,7 @@
 
 use crate::kernel::Kernel;
 use crate::neighbours::BlockNeighbours;
+use crate::outputs::Optional;
 use crate::pairs::Pairs;
 use crate::particles::Kind;
 use crate::shifting::{ShiftConstants, ShiftSums};
@@ -131,18 +133,20 @@ impl Constants {
 pub fn density<const D: usize>(c: &Constants, nb: &BlockNeighbours, kind: &[Kind], pos: &[Vector<D>], out: &mut [f64]) {
     let k = &c.kernel;
     let self_term = c.mass * k.w0();
+    let mut list = Vec::new();
     for (li, i) in nb.range().enumerate() {
         if matches!(kind[i], Kind::Dummy | Kind::Inlet) {
             out[li] = c.rho0;
             continue;
         }
-        if kind[i] == Kind::Wall && nb.of(li).is_empty() {
+        let js = nb.decode(li, &mut list);
+        if kind[i] == Kind::Wall && js.is_empty() {
             out[li] = c.rho0; // idle: no fluid near
             continue;
         }
         let xi = pos[i];
         let mut rho = self_term;
-        for &j in nb.of(li) {
+        for &j in js {
             rho += c.mass * k.w((xi - pos[j as usize]).norm()); // [A12 eq. 9]
         }
         out[li] = rho;
@@ -164,7 +168,7 @@ pub fn density_predict<const D: usize>(
 ) {
     let k = &c.kernel;
     let self_term = c.mass * k.w0();
-    let mut pairs = Pairs::default();
+    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         match kind[i] {
             Kind::Dummy => {
@@ -178,19 +182,20 @@ pub fn density_predict<const D: usize>(
             }
             Kind::Wall => {
                 let mut rho = self_term;
-                pairs.load(k, pos[i], nb.of(li), pos, true);
+                let js = nb.decode(li, &mut list);
+                pairs.load(k, pos[i], js, pos, true);
                 for &w in &pairs.w {
                     rho += c.mass * w; // [A12 eq. 9]
                 }
                 // an idle wall particle (no list: no fluid near) stays at rest density
-                rho_out[li] = if nb.of(li).is_empty() { c.rho0 } else { rho };
+                rho_out[li] = if js.is_empty() { c.rho0 } else { rho };
                 vel_out[li] = Vector::ZERO;
             }
             Kind::Fluid => {
                 let (xi, ui) = (pos[i], vel[i]);
                 let mut rho = self_term;
                 let mut visc = Vector::ZERO;
-                let js = nb.of(li);
+                let js = nb.decode(li, &mut list);
                 pairs.load(k, xi, js, pos, true);
                 pairs.weigh(|r2, f| c.nu * c.laplacian_weight(r2, f));
                 for ((&j, &w), &nu_a) in js.iter().zip(&pairs.w).zip(&pairs.a) {
@@ -267,8 +272,8 @@ pub fn mirror_acceleration<const D: usize>(
 #[inline]
 fn extrapolated_wall_pressure<const D: usize>(
     c: &Constants,
-    (nb, pairs): (&BlockNeighbours, &mut Pairs<D>),
-    li: usize,
+    (js, pairs): (&[u32], &mut Pairs<D>),
+    iw: usize,
     kind: &[Kind],
     pos: &[Vector<D>],
     p: &[f64],
@@ -276,9 +281,7 @@ fn extrapolated_wall_pressure<const D: usize>(
     g: Vector<D>,
     dt: f64,
 ) -> f64 {
-    let iw = nb.range().start + li;
     let (xw, uw, g) = (pos[iw], m.vel_star[iw], g - m.acc(iw));
-    let js = nb.of(li);
     pairs.load(&c.kernel, xw, js, pos, true);
     let boundary = js.iter().enumerate().filter(|&(_, &j)| !kind[j as usize].is_water());
     let into_wall = -away_from(boundary.map(|(n, _)| (pairs.r[n], pairs.f[n])));
@@ -372,17 +375,12 @@ fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
     c.rho0 / dt * (div / rho) + c.alpha * (c.rho0 - rho) / (dt * dt)
 }
 
-/// A wall particle's normal: away from its boundary neighbours (−Σ_b ∇W_wb, unit length).
+/// The normal of wall particle `i` with neighbours `js`: away from its boundary neighbours
+/// (−Σ_b ∇W_wb, unit length).
 #[inline]
-pub(crate) fn wall_normal<const D: usize>(
-    c: &Constants,
-    nb: &BlockNeighbours,
-    li: usize,
-    kind: &[Kind],
-    pos: &[Vector<D>],
-) -> Vector<D> {
-    let xi = pos[nb.range().start + li];
-    let boundary = nb.of(li).iter().map(|&j| j as usize).filter(|&j| !kind[j].is_water());
+pub(crate) fn wall_normal<const D: usize>(c: &Constants, js: &[u32], i: usize, kind: &[Kind], pos: &[Vector<D>]) -> Vector<D> {
+    let xi = pos[i];
+    let boundary = js.iter().map(|&j| j as usize).filter(|&j| !kind[j].is_water());
     away_from(boundary.map(|j| {
         let r = xi - pos[j];
         (r, c.kernel.f(r.norm()))
@@ -415,7 +413,7 @@ pub fn source_sweep<const D: usize>(
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
     let m = WallMotion { vel, vel_star, dt };
-    let mut pairs = Pairs::default();
+    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
@@ -435,7 +433,7 @@ pub fn source_sweep<const D: usize>(
             Kind::Fluid => {
                 let ui = vel_star[i];
                 wet = true;
-                let js = nb.of(li);
+                let js = nb.decode(li, &mut list);
                 pairs.load(k, xi, js, pos, false);
                 pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
                 for (n, &j) in js.iter().enumerate() {
@@ -449,12 +447,14 @@ pub fn source_sweep<const D: usize>(
             }
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 source_out[li] = 0.0;
-                p_out[li] = extrapolated_wall_pressure(c, (nb, &mut pairs), li, kind, pos, p, &m, gravity, dt);
+                let js = nb.decode(li, &mut list);
+                p_out[li] = extrapolated_wall_pressure(c, (js, &mut pairs), i, kind, pos, p, &m, gravity, dt);
                 continue;
             }
             Kind::Wall => {
-                let n = wall_normal(c, nb, li, kind, pos);
-                for &j in nb.of(li) {
+                let js = nb.decode(li, &mut list);
+                let n = wall_normal(c, js, i, kind, pos);
+                for &j in js {
                     let j = j as usize;
                     let r = xi - pos[j];
                     let r2 = r.norm2();
@@ -491,21 +491,22 @@ pub fn pressure_sweep<const D: usize>(
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
     let m = WallMotion { vel, vel_star, dt };
-    let mut pairs = Pairs::default();
+    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         out[li] = match kind[i] {
             Kind::Dummy => dummy_pressure(c, pos, p, parent_index[i] as usize, i, gravity - m.acc(i)),
             Kind::Inlet => p[i],
             Kind::Fluid if c.free_surface(rho[i]) => 0.0,
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
-                extrapolated_wall_pressure(c, (nb, &mut pairs), li, kind, pos, p, &m, gravity, dt)
+                let js = nb.decode(li, &mut list);
+                extrapolated_wall_pressure(c, (js, &mut pairs), i, kind, pos, p, &m, gravity, dt)
             }
             _ => {
                 let xi = pos[i];
                 let mut sums = RowSums::new();
                 let fluid = kind[i] == Kind::Fluid;
                 let mut wet = fluid;
-                let js = nb.of(li);
+                let js = nb.decode(li, &mut list);
                 pairs.load(k, xi, js, pos, false);
                 pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
                 for (n, &j) in js.iter().enumerate() {
@@ -530,9 +531,12 @@ pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
 }
 
 /// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
-/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below; zero
-/// for walls and dummies. `out.1` receives the normal speed the guard took away (0 where it
-/// did nothing).
+/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below, and
+/// their new velocity u = u* + Δt a. The first output holds the velocity at the start of
+/// the step and receives u (walls and dummies keep theirs, and no other particle's is
+/// read); the second receives |(u − u_n)/Δt|² (0 for walls and dummies), the third the
+/// normal speed the guard took away (0 where it did nothing), the fourth the particle
+/// shift when shifting is on.
 ///
 /// Wall guard (no penetration of the wall face): a fluid particle whose new centre
 /// x + Δt u would come closer than dx/2 to the wall particle layer — behind the wall's
@@ -560,15 +564,17 @@ pub fn pressure_acceleration<const D: usize>(
     p_over_rho2: &[f64],
     vel_star: &[Vector<D>],
     dt: f64,
-    ((acc_out, guard_out), shift_out): ((&mut [Vector<D>], &mut [f64]), &mut [Vector<D>]),
+    ((vel_out, accel2_out), (guard_out, mut shift_out)): ((&mut [Vector<D>], &mut [f64]), (&mut [f64], Optional<'_, Vector<D>>)),
 ) {
     let k = &c.kernel;
-    let mut pairs = Pairs::default();
+    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         guard_out[li] = 0.0;
-        shift_out[li] = Vector::ZERO;
+        accel2_out[li] = 0.0;
+        if let Some(s) = shift_out.0.as_deref_mut() {
+            s[li] = Vector::ZERO;
+        }
         if kind[i] != Kind::Fluid {
-            acc_out[li] = Vector::ZERO;
             continue;
         }
         let xi = pos[i];
@@ -577,7 +583,7 @@ pub fn pressure_acceleration<const D: usize>(
         let mut towards_boundary = Vector::ZERO;
         let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
         let mut order = ShiftSums::new();
-        let js = nb.of(li);
+        let js = nb.decode(li, &mut list);
         pairs.load(k, xi, js, pos, false);
         for (n, &j) in js.iter().enumerate() {
             let j = j as usize;
@@ -605,10 +611,13 @@ pub fn pressure_acceleration<const D: usize>(
                 guard_out[li] = floor - un;
             }
         }
-        if let Some(s) = &c.shifting {
-            shift_out[li] = order.shift(s, rho[i], (vel_star[i] + acc * dt).norm(), dt);
+        let u = vel_star[i] + acc * dt;
+        if let (Some(s), Some(out)) = (&c.shifting, shift_out.0.as_deref_mut()) {
+            out[li] = order.shift(s, rho[i], u.norm(), dt);
         }
-        acc_out[li] = acc;
+        let a = (u - vel_out[li]) * (1.0 / dt);
+        vel_out[li] = u;
+        accel2_out[li] = a.norm2();
     }
 }
 

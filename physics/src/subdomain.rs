@@ -7,7 +7,7 @@
 //! start them before halo messages arrive (DESIGN §5). With one rank there is no halo and
 //! no border.
 
-use crate::neighbours::{BlockNeighbours, CellGrid, CellTable};
+use crate::neighbours::{BlockNeighbours, CellGrid, CellTable, RebuildScratch};
 use crate::particles::{Kind, Particles};
 use eisph_runtime::stage::Blocks;
 use rayon::prelude::*;
@@ -294,12 +294,14 @@ impl<const D: usize> Subdomain<D> {
         let idle = |i: usize| {
             matches!(kind[i], Kind::Dummy | Kind::Inlet) || (kind[i] == Kind::Wall && !wet[cell_of[i] as usize])
         };
-        let build =
-            |(b, r): (&mut BlockNeighbours, Range<usize>)| b.rebuild(r, grid, cells, cell_of, pos, support2, idle);
+        let build = |scratch: &mut RebuildScratch, (b, r): (&mut BlockNeighbours, Range<usize>)| {
+            b.rebuild(r, (grid, cells, cell_of), pos, support2, idle, scratch)
+        };
         if self.parallel {
-            self.blocks.par_iter_mut().zip(ranges).for_each(build);
+            self.blocks.par_iter_mut().zip(ranges).for_each_init(RebuildScratch::default, build);
         } else {
-            self.blocks.iter_mut().zip(ranges).for_each(build);
+            let mut scratch = RebuildScratch::default();
+            self.blocks.iter_mut().zip(ranges).for_each(|b| build(&mut scratch, b));
         }
     }
 

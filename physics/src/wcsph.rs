@@ -183,12 +183,13 @@ pub fn wcsph_rates<const D: usize>(
     let h = k.h();
     // ρ^H_j − ρ^H_i = ρ0² g·(x_j − x_i) / (γ B), the Tait law linearised at ρ0
     let hydro = c.rho0 * c.rho0 / (w.gamma * w.stiffness);
+    let mut list = Vec::new();
     for (li, i) in nb.range().enumerate() {
         let (xi, ui, rhoi) = (pos[i], vel[i], rho[i]);
         let fluid = kind[i] == Kind::Fluid;
         let pi = p[i] / (rhoi * rhoi);
         let (mut drho, mut grad, mut visc) = (0.0, Vector::ZERO, Vector::ZERO);
-        for &j in nb.of(li) {
+        for &j in nb.decode(li, &mut list) {
             let j = j as usize;
             let r = xi - pos[j];
             let r2 = r.norm2();

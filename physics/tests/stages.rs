@@ -19,6 +19,7 @@ use common::*;
 use eisph_physics::Local;
 use eisph_physics::geometry::{Aabb, Builder, wall_layers};
 use eisph_physics::lattice::LatticeConstants;
+use eisph_physics::outputs::Optional;
 use eisph_physics::stages::{self, Constants};
 use eisph_physics::*;
 use std::collections::HashMap;
@@ -413,9 +414,11 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     let still = vec![Vector::ZERO; ps.len()];
     let mut p_over_rho2 = Vec::new();
     stages::pressure_over_density2(&ps.p, &ps.rho, &mut p_over_rho2);
+    // from rest (u* = u_n = 0, the output's start) over Δt = 1 the new velocity is the
+    // acceleration, bit for bit
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
         let mut guard = vec![0.0; out.len()];
-        let mut shift = vec![Vector::ZERO; out.len()];
+        let mut accel2 = vec![0.0; out.len()];
         stages::pressure_acceleration(
             &c,
             bl,
@@ -424,8 +427,8 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
             &ps.rho,
             &p_over_rho2,
             &still,
-            1e-6,
-            ((out, &mut guard), &mut shift),
+            1.0,
+            ((out, &mut accel2), (&mut guard, Optional(None))),
         );
         assert!(guard.iter().all(|&g| g == 0.0));
     });

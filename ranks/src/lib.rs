@@ -97,7 +97,7 @@ pub fn modelled_cost<const D: usize>(sub: &Subdomain<D>, full: f64) -> f64 {
     let kind = &sub.particles.kind;
     sub.blocks()
         .iter()
-        .flat_map(|b| b.range().map(move |i| (i, b.of(i - b.range().start).len())))
+        .flat_map(|b| b.range().map(move |i| (i, b.count(i - b.range().start))))
         .map(|(i, n)| work_weight(kind[i], n as f64 / full.max(1.0), n == 0))
         .sum()
 }

@@ -102,9 +102,10 @@ impl<const D: usize> Block<D> {
 
 /// Calls `f(i, neighbours of i)` for every owned particle `i` of the blocks.
 pub fn for_each_list(blocks: &[BlockNeighbours], mut f: impl FnMut(usize, &[u32])) {
+    let mut list = Vec::new();
     for b in blocks {
         for (li, i) in b.range().enumerate() {
-            f(i, b.of(li));
+            f(i, b.decode(li, &mut list));
         }
     }
 }
