@@ -378,7 +378,13 @@ fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
 /// The normal of wall particle `i` with neighbours `js`: away from its boundary neighbours
 /// (−Σ_b ∇W_wb, unit length).
 #[inline]
-pub(crate) fn wall_normal<const D: usize>(c: &Constants, js: &[u32], i: usize, kind: &[Kind], pos: &[Vector<D>]) -> Vector<D> {
+pub(crate) fn wall_normal<const D: usize>(
+    c: &Constants,
+    js: &[u32],
+    i: usize,
+    kind: &[Kind],
+    pos: &[Vector<D>],
+) -> Vector<D> {
     let xi = pos[i];
     let boundary = js.iter().map(|&j| j as usize).filter(|&j| !kind[j].is_water());
     away_from(boundary.map(|j| {
@@ -530,6 +536,10 @@ pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
     out.extend(p.iter().zip(rho).map(|(&p, &rho)| p / (rho * rho)));
 }
 
+/// The outputs of [`pressure_acceleration`]: (u, |a|²) and (the guard's cut, the shift).
+pub type CorrectionOut<'a, const D: usize> =
+    ((&'a mut [Vector<D>], &'a mut [f64]), (&'a mut [f64], Optional<'a, Vector<D>>));
+
 /// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
 /// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below, and
 /// their new velocity u = u* + Δt a. The first output holds the velocity at the start of
@@ -564,7 +574,7 @@ pub fn pressure_acceleration<const D: usize>(
     p_over_rho2: &[f64],
     vel_star: &[Vector<D>],
     dt: f64,
-    ((vel_out, accel2_out), (guard_out, mut shift_out)): ((&mut [Vector<D>], &mut [f64]), (&mut [f64], Optional<'_, Vector<D>>)),
+    ((vel_out, accel2_out), (guard_out, mut shift_out)): CorrectionOut<'_, D>,
 ) {
     let k = &c.kernel;
     let (mut pairs, mut list) = (Pairs::default(), Vec::new());
