@@ -204,8 +204,7 @@ fn estimate_dim<const D: usize>(scene: &Scene) -> Estimate {
         }
         walls += area / (dx * dx) * l;
     }
-    let neighbours = lattice_neighbours(support, dx, D);
-    Estimate { fluid, walls, bytes_per_particle: bytes_per_particle::<D>(neighbours) }
+    Estimate { fluid, walls, bytes_per_particle: bytes_per_particle::<D>(cell_candidates(support, dx, D)) }
 }
 
 /// What `eisph check` prints of a scene too large to count site by site: the closed-form
@@ -298,7 +297,7 @@ fn report_dim<const D: usize>(scene: &Scene) -> Result<String, SetupError> {
         );
     }
     let neighbours = lattice_neighbours(kernel.support(), params.dx, D);
-    let per_particle = bytes_per_particle::<D>(neighbours);
+    let per_particle = bytes_per_particle::<D>(cell_candidates(kernel.support(), params.dx, D));
     let _ = writeln!(
         r,
         "kernel       {:?}, h = {} dx = {:.4e} m, support {:.4e} m, ~{neighbours} neighbours, {} boundary layers",
@@ -400,13 +399,47 @@ fn lattice_neighbours(support: f64, dx: f64, dim: usize) -> usize {
     count
 }
 
-/// State (twice: the sort's spare copy), per-step scratch and the neighbour list. The
-/// scratch is the solver's (u*, the acceleration and the shift; the source term, the next
-/// sweep, p/ρ² and the wall guard's cut) and the subdomain's (cell, sort key, order, dummy
-/// link).
-fn bytes_per_particle<const D: usize>(neighbours: usize) -> usize {
-    let state = 2 * Particles::<D>::BYTES_PER_PARTICLE;
-    let scratch = 3 * 8 * D + 4 * 8 + 4 * 4;
-    let lists = 4 * (neighbours + 1);
-    state + scratch + lists
+/// State (with the sixteenth of slack [`eisph_physics::particles::shrink_slack`] leaves),
+/// per-step scratch and the neighbour lists, priced for every particle as for a fluid one.
+/// The scratch is the solver's (u*; the source term, the next sweep and the wall guard's
+/// cut) and the subdomain's (cell, sort key, order, dummy link). The lists
+/// ([`eisph_physics::neighbours::BlockNeighbours`]) are, per particle, its mask of one bit
+/// per candidate of its cell's run in whole u64 words and two u32 offsets, and its share of
+/// the run's candidate list, from a cell's lattice `sites` and its run's `candidates`
+/// ([`cell_candidates`]).
+fn bytes_per_particle<const D: usize>((sites, candidates): (f64, f64)) -> usize {
+    let state = Particles::<D>::BYTES_PER_PARTICLE as f64 * 17.0 / 16.0;
+    let scratch = (8 * D + 3 * 8 + 4 * 4) as f64;
+    let lists = 8.0 * (candidates / 64.0).ceil() + 2.0 * 4.0 + 4.0 * candidates / sites.max(1.0);
+    (state + scratch + lists).ceil() as usize
+}
+
+/// The lattice sites of one cell (edge: the support) and the candidates of their run: the
+/// sites within the support of the box the run's sites span, counted on the lattice (as
+/// [`lattice_neighbours`], with the same bound past 32 dx).
+fn cell_candidates(support: f64, dx: f64, dim: usize) -> (f64, f64) {
+    let per_axis = (support / dx).max(1.0);
+    let sites = per_axis.powi(dim as i32);
+    let reach = support / dx;
+    if !(reach.is_finite() && reach <= 32.0) {
+        return (sites, (lattice_neighbours(support, dx, dim) as f64).max(sites));
+    }
+    // the run's box spans (sites per axis − 1) dx; a site is a candidate within the
+    // support of it
+    let span = (per_axis.floor() - 1.0).max(0.0);
+    let n = reach.ceil() as i64 + span as i64;
+    let gap = |a: i64| if a < 0 { -a as f64 } else { (a as f64 - span).max(0.0) };
+    let zr = if dim == 3 { -n..=n } else { 0..=0 };
+    let mut count = 0.0;
+    for a in -n..=n {
+        for b in -n..=n {
+            for c in zr.clone() {
+                let d2 = gap(a).powi(2) + gap(b).powi(2) + if dim == 3 { gap(c).powi(2) } else { 0.0 };
+                if d2 < reach * reach {
+                    count += 1.0;
+                }
+            }
+        }
+    }
+    (sites, count)
 }

@@ -511,6 +511,15 @@ mod tests {
     }
 
     #[test]
+    fn the_memory_model_prices_the_layout_of_the_lists() {
+        // peer_dam_break_3d: 211 B per particle counted in summary.json after 100 steps
+        // (state 90, scratch 64, lists 58); the model prices every particle's list as a
+        // fluid one's from the rest lattice
+        let e = check::estimate(&case("peer_dam_break_3d.toml"));
+        assert!((200..=230).contains(&e.bytes_per_particle), "{} B per particle", e.bytes_per_particle);
+    }
+
+    #[test]
     fn every_shipped_case_passes_with_the_machine_limits() {
         for name in ["dam_break_2d.toml", "hydrostatic_3d.toml", "piston_solitary_2d.toml", "site_flood_3d.toml"] {
             let limits = Limits { memory: Some((4.0 * GIB, "test".into())) };
