@@ -246,7 +246,29 @@ const BAD_INPUT: u8 = 2;
 #[error("reported")]
 struct Reported(u8);
 
+/// Arrays above 64 KiB (particle fields, neighbour lists, scratch) get mappings of their
+/// own, so that what a shrink or a free gives back returns to the system. glibc's default
+/// threshold rises to the largest block ever freed, after which every field comes from the
+/// heap, where a list that grew and shrank leaves holes: peer_dam_break_3d's peak went from
+/// 363 to 293 B per particle over 100 steps for the same allocations.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn map_large_arrays() {
+    const M_MMAP_THRESHOLD: i32 = -3;
+    unsafe extern "C" {
+        fn mallopt(param: i32, value: i32) -> i32;
+    }
+    // SAFETY: glibc's mallopt with a documented parameter, called before any other thread
+    // exists; a refusal (0) leaves the default, which is only more memory.
+    unsafe {
+        mallopt(M_MMAP_THRESHOLD, 64 * 1024);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn map_large_arrays() {}
+
 fn main() -> ExitCode {
+    map_large_arrays();
     let cli = Cli::parse();
     match execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
