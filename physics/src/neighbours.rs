@@ -245,18 +245,21 @@ impl BlockNeighbours {
     }
 
     /// Neighbours of the block's `local`-th particle (global index `range.start + local`),
-    /// excluding the particle itself, in deterministic order: written to `buf` (cleared
-    /// first) and returned.
+    /// excluding the particle itself, in deterministic order: written to `buf` (resized to
+    /// them) and returned.
     #[inline]
     pub fn decode<'b>(&self, local: usize, buf: &'b mut Vec<u32>) -> &'b [u32] {
         let (words, candidates) = self.mask(local);
-        buf.clear();
-        buf.reserve(64 * words.len());
+        // sized first (a popcount per word), then filled by index: no capacity test per
+        // neighbour
+        buf.resize(words.iter().map(|w| w.count_ones() as usize).sum(), 0);
+        let mut k = 0;
         for (w, &bits) in words.iter().enumerate() {
             let at = &candidates[64 * w..];
             let mut bits = bits;
             while bits != 0 {
-                buf.push(at[bits.trailing_zeros() as usize]);
+                buf[k] = at[bits.trailing_zeros() as usize];
+                k += 1;
                 bits &= bits - 1;
             }
         }
