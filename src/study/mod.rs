@@ -175,7 +175,7 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 14] = [
+const KEYS: [Key; 15] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "kernel", table: "simulation", field: "kernel", kind: ValueKind::Text },
