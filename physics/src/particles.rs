@@ -243,10 +243,17 @@ macro_rules! particle_fields {
                 Particle { $( $name: self.$name.swap_remove(i), )* }
             }
 
-            /// Makes room for `n` more particles in every field, without the slack of growth
-            /// by doubling.
-            pub fn reserve_exact(&mut self, n: usize) {
-                $( self.$name.reserve_exact(n); )*
+            /// Makes room for `n` more particles in every field: when a field must grow, to
+            /// a sixteenth over what it then holds (the slack [`shrink_slack`] keeps), not
+            /// by doubling, and not exactly either — storage refilled every step at a size
+            /// that creeps up would reallocate every step.
+            pub fn reserve_with_slack(&mut self, n: usize) {
+                $(
+                    let need = self.$name.len() + n;
+                    if self.$name.capacity() < need {
+                        self.$name.reserve_exact(n + need / 16);
+                    }
+                )*
             }
 
             /// [`shrink_slack`] of every field.

@@ -198,7 +198,7 @@ impl<const D: usize> Subdomain<D> {
         let base = self.n_owned;
         self.particles.truncate(base);
         let mut offsets = Vec::with_capacity(parts.len() + 1);
-        self.particles.reserve_exact(parts.iter().map(Particles::len).sum());
+        self.particles.reserve_with_slack(parts.iter().map(Particles::len).sum());
         for p in parts {
             offsets.push(self.particles.len() - base);
             self.particles.extend_from(p, 0..p.len());
