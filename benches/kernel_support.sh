@@ -12,23 +12,14 @@
 # Environment: EISPH_SUPPORT_OUT (default target/bench-support), T_END (0.6).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-ROOT=$PWD
+source benches/tts_common.sh
 OUT=$(mkdir -p "${EISPH_SUPPORT_OUT:-target/bench-support}" && readlink -f "${EISPH_SUPPORT_OUT:-target/bench-support}")
 NT=${1:-2}
 T_END=${T_END:-0.6}
-cargo build --release --quiet
-cp target/release/eisph "$OUT/eisph"
+tts_prepare h1.4
 base="$OUT/h1.4.toml"
-sed -e "s|file = \"reference/|file = \"$ROOT/cases/reference/|" -e "s/^snapshots = .*/snapshots = false/" \
-    cases/peer_dam_break_3d.toml >"$base"
 sed -e 's/^h_over_dx = .*/h_over_dx = 1.0/' "$base" >"$OUT/h1.0.toml"
 echo "== $(date -u +%FT%TZ) $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); output in $OUT"
 "$OUT/eisph" study "$base" --error pressure:P1 --threads 1 --out "$OUT/study" \
     --vary "dx=0.04,end_time=$T_END,kernel=wendland_c2,h_over_dx=1.0,1.2,1.4"
-for v in h1.0 h1.4; do
-    echo "-- $v, load $(cut -d' ' -f1 /proc/loadavg)"
-    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --overwrite --out "$OUT/$v" | sed -n 1p
-done
-PY=python3
-[ -x target/pyenv/bin/python ] && PY=target/pyenv/bin/python
-"$PY" benches/time_to_solution.py "$OUT/h1.4" "$OUT/h1.0"
+tts_run h1.4 h1.0

@@ -10,22 +10,13 @@
 # Environment: EISPH_TTS_OUT (default target/bench-tts), T_END (0.6).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-ROOT=$PWD
+source benches/tts_common.sh
 OUT=$(mkdir -p "${EISPH_TTS_OUT:-target/bench-tts}" && readlink -f "${EISPH_TTS_OUT:-target/bench-tts}")
 NT=${1:-2}
 T_END=${T_END:-0.6}
-cargo build --release --quiet
-cp target/release/eisph "$OUT/eisph"
+tts_prepare shipped
 base="$OUT/shipped.toml"
-sed -e "s|file = \"reference/|file = \"$ROOT/cases/reference/|" -e "s/^snapshots = .*/snapshots = false/" \
-    cases/peer_dam_break_3d.toml >"$base"
 sed -e 's/^cfl = .*/cfl = 0.3/' -e 's/^max_s = .*/max_s = 5.0e-3/' "$base" >"$OUT/cfl0.3.toml"
 sed -e 's/^sweeps = .*/sweeps = 8\nsweep_tolerance = 1.5e-2/' "$OUT/cfl0.3.toml" >"$OUT/cfl0.3_adaptive.toml"
 echo "== $(date -u +%FT%TZ) $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); $NT threads; output in $OUT"
-for v in shipped cfl0.3 cfl0.3_adaptive; do
-    echo "-- $v, load $(cut -d' ' -f1 /proc/loadavg)"
-    "$OUT/eisph" run "$OUT/$v.toml" --threads "$NT" --ranks 1 --end-time "$T_END" --quiet --overwrite --out "$OUT/$v" | sed -n 1p
-done
-PY=python3
-[ -x target/pyenv/bin/python ] && PY=target/pyenv/bin/python
-"$PY" benches/time_to_solution.py "$OUT/shipped" "$OUT/cfl0.3" "$OUT/cfl0.3_adaptive"
+tts_run shipped cfl0.3 cfl0.3_adaptive
