@@ -14,8 +14,9 @@
 #   sweeps-0.05        dx 0.05, C = 0.026, 20 000 steps: K = 1, 2, 4, 8
 #   still-dt-0.05      dx 0.05, to 12.5 s: largest fixed Δt keeping KE/(M g H) ≤ 1e-4
 # dam break (dam_break_2d, shipped a/40, to 0.3 s):
-#   dam-alpha          largest stable fixed Δt in [2e-4, 2e-3] for α = 0 … 0.1 (the case's K = 2)
-#   dam-sweeps         the same for K = 1, 2, 4, 8 (α = 2e-5)
+#   dam-alpha          largest stable fixed Δt in [2e-4, 8e-3] for α = 0 … 0.1 (the case's
+#                      sweeps, chosen per step: τ = 1e-2, cap 32; stable to 2.7e-3 at α = 2e-5)
+#   dam-sweeps         the same for fixed K = 1, 2, 4, 8 (α = 2e-5)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT=${EISPH_BENCH_OUT:-target/bench-stress}
@@ -51,7 +52,7 @@ DAM=$(scene dam-a40 dam_break_2d 0.00365)
 queue1() {
     job long-0.02-C0.053 "$H002" --steps 50000
     job long-0.02-C0.026 "$H002S" --steps 50000
-    job dam-alpha "$DAM" --dt-search 2e-4,2e-3 --bisections 6 --alpha 0,2e-5,1e-3,1e-2,0.1
+    job dam-alpha "$DAM" --dt-search 2e-4,8e-3 --bisections 6 --alpha 0,2e-5,1e-3,1e-2,0.1
 }
 
 queue2() {

@@ -150,7 +150,7 @@ enum Command {
         /// α values, e.g. 0,2e-5,1e-3,0.1 (default: the scene's).
         #[arg(long, value_delimiter = ',')]
         alpha: Vec<f64>,
-        /// Sweeps per step K, e.g. 1,2,4,8 (default: the scene's).
+        /// Fixed sweeps per step K, e.g. 1,2,4,8 (default: the scene's, with its sweep_tolerance if any).
         #[arg(long, value_delimiter = ',')]
         sweeps: Vec<usize>,
         /// Bisect fixed Δt [s] between LO and HI, e.g. 1e-4,2e-3.

@@ -121,7 +121,7 @@ pub struct StressOptions {
     pub max_ke: Option<f64>,
     /// α values (empty: the scene's).
     pub alphas: Vec<f64>,
-    /// K values, sweeps per step (empty: the scene's).
+    /// K values, fixed sweeps per step (empty: the scene's sweeps, chosen by their residual if it asks).
     pub sweeps: Vec<usize>,
     /// Bisect fixed Δt in [lo, hi] for every (α, K) instead of running the scene's time step.
     pub dt_search: Option<(f64, f64)>,
@@ -233,21 +233,31 @@ pub fn bracket(values: &[f64]) -> Result<(f64, f64), CheckError> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Variant {
     pub alpha: f64,
+    /// K sweeps per step, or with `sweep_tolerance` the most a step may take.
     pub sweeps: usize,
+    /// The residual that ends a step's sweeps (the scene's); none: K sweeps every step.
+    pub sweep_tolerance: Option<f64>,
     /// Fixed Δt [s]; none: the scene's time step.
     pub dt: Option<f64>,
 }
 
 impl Variant {
-    /// The scene's own α, K and time step.
+    /// The scene's own α, sweeps and time step.
     pub fn of(scene: &Scene) -> Self {
-        Self { alpha: scene.pressure.alpha, sweeps: scene.pressure.sweeps, dt: None }
+        let p = &scene.pressure;
+        Self { alpha: p.alpha, sweeps: p.sweeps, sweep_tolerance: p.sweep_tolerance, dt: None }
+    }
+
+    /// Fixed K sweeps per step (`--sweeps`), whatever the scene chooses them by.
+    pub fn fixed_sweeps(self, k: usize) -> Self {
+        Self { sweeps: k, sweep_tolerance: None, ..self }
     }
 
     pub fn apply(&self, scene: &Scene) -> Scene {
         let mut s = scene.clone();
         s.pressure.alpha = self.alpha;
         s.pressure.sweeps = self.sweeps;
+        s.pressure.sweep_tolerance = self.sweep_tolerance;
         if let Some(dt_s) = self.dt {
             s.time_step = TimeStep::Fixed { dt_s };
         }
@@ -371,7 +381,7 @@ impl RunReport {
 impl fmt::Display for RunReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let (v, g) = (&self.variant, &self.figures);
-        write!(f, "α = {:.1e}, K = {}, ", v.alpha, v.sweeps)?;
+        write!(f, "α = {:.1e}, {}, ", v.alpha, SweepsLabel(v.sweeps, v.sweep_tolerance))?;
         match v.dt {
             Some(dt) => write!(f, "Δt = {dt:.4e} s (C = {:.3})", self.courant)?,
             None if g.dt_min == g.dt_max => write!(f, "Δt = {:.4e} s (C = {:.3})", g.dt_max, self.courant)?,
@@ -400,11 +410,24 @@ impl fmt::Display for RunReport {
     }
 }
 
+/// "K = 2", or "K ≤ 32 (τ = 1e-2)" for sweeps chosen by their residual.
+struct SweepsLabel(usize, Option<f64>);
+
+impl fmt::Display for SweepsLabel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.1 {
+            None => write!(f, "K = {}", self.0),
+            Some(t) => write!(f, "K ≤ {} (τ = {t:.0e})", self.0),
+        }
+    }
+}
+
 /// A bisection of fixed Δt for one (α, K).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DtSearch {
     pub alpha: f64,
     pub sweeps: usize,
+    pub sweep_tolerance: Option<f64>,
     pub bracket: (f64, f64),
     /// The largest Δt found stable (none: the bracket's bottom failed).
     pub largest_stable: Option<f64>,
@@ -416,7 +439,7 @@ pub struct DtSearch {
 
 impl fmt::Display for DtSearch {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "α = {:.1e}, K = {}: largest stable Δt ", self.alpha, self.sweeps)?;
+        write!(f, "α = {:.1e}, {}: largest stable Δt ", self.alpha, SweepsLabel(self.sweeps, self.sweep_tolerance))?;
         match self.largest_stable {
             Some(dt) => write!(f, "{dt:.4e} s (C = {:.3})", dt * self.courant_per_s)?,
             None => write!(f, "below the bracket's {:.4e} s", self.bracket.0)?,
@@ -478,12 +501,14 @@ impl RankJob for StressJob<'_> {
         let cfg = RunConfig { threads: opts.threads, ..RunConfig::default() };
         let base = Variant::of(scene);
         let alphas = if opts.alphas.is_empty() { vec![base.alpha] } else { opts.alphas.clone() };
-        let sweeps = if opts.sweeps.is_empty() { vec![base.sweeps] } else { opts.sweeps.clone() };
+        let sweeps: Vec<Option<usize>> =
+            if opts.sweeps.is_empty() { vec![None] } else { opts.sweeps.iter().copied().map(Some).collect() };
         let mut report = StressReport { ranks: comm.size(), ..StressReport::default() };
         let limits = Limits { length: opts.length, settle_time: opts.settle_time, max_ke: opts.max_ke };
         for &alpha in &alphas {
             for &k in &sweeps {
-                let variant = Variant { alpha, sweeps: k, dt: None };
+                let variant = Variant { alpha, ..base };
+                let variant = k.map_or(variant, |k| variant.fixed_sweeps(k));
                 let record = |r: RunReport, report: &mut StressReport| -> Result<RunReport, StressError> {
                     if root {
                         (self.on_run.lock().expect("callback"))(&r);
@@ -531,6 +556,7 @@ pub fn bisect(
     let mut search = DtSearch {
         alpha: variant.alpha,
         sweeps: variant.sweeps,
+        sweep_tolerance: variant.sweep_tolerance,
         bracket,
         largest_stable: None,
         smallest_unstable: None,

@@ -197,7 +197,7 @@ fn table() -> Vec<Row> {
         ),
         row(
             DB2,
-            &[("solver = \"eisph\"", "solver = \"isph\"\nmax_iterations = 1")],
+            &[("solver = \"eisph\"", "solver = \"isph\"\nmax_iterations = 1"), ("sweep_tolerance = 1.0e-2\n", "")],
             RUN,
             &["pressure.max_iterations", "BiCGStab"],
             Some("max_iterations ="),

@@ -52,9 +52,9 @@ fn bad_input_is_located_and_exits_2() {
     let good = std::fs::read_to_string(common::root().join("cases/dam_break_2d.toml")).expect("case");
     let cases = [
         (good.replace("dx_m = 0.00365", "dx_m = 0.00365\ndx_typo = 1"), "dx_typo", 12),
-        (good.replace("cfl = 0.05", "cfl = -0.05"), "time_step.cfl", 32),
-        (good.replace("sweeps = 2 ", "sweep_tolerance = 2.0\nsweeps = 2 "), "pressure.sweep_tolerance", 28),
-        (good.replace("type = \"tank\"", "type = \"bucket\""), "bucket", 40),
+        (good.replace("cfl = 0.05", "cfl = -0.05"), "time_step.cfl", 36),
+        (good.replace("sweep_tolerance = 1.0e-2", "sweep_tolerance = 2.0"), "pressure.sweep_tolerance", 31),
+        (good.replace("type = \"tank\"", "type = \"bucket\""), "bucket", 44),
         // appended after the case's last line and a blank one
         (format!("{good}\n[parallel]\nbalance = \"fastest\"\n"), "fastest", good.lines().count() + 3),
         (format!("{good}\n[parallel]\nrebalance_every = 0\n"), "parallel.rebalance_every", good.lines().count() + 3),

@@ -15,6 +15,7 @@ use common::*;
 use eisph::pressure_error::{PeakRule, Tolerance, pressure_error};
 use eisph::reference;
 use eisph::setup;
+use eisph::study::{FrontError, front_error};
 use eisph_physics::probes;
 
 /// Front position x [m] against time [s] up to `end`, sampled every step, with checks that
@@ -33,15 +34,16 @@ fn front_series<const D: usize>(scene: &eisph::scene::Scene, end: f64, tank_hi: 
     series
 }
 
-/// Mean ΔZ, mean |ΔZ| (T ≤ 3) and the front speed ratio against Martin & Moyce set A for
-/// cases/dam_break_2d at resolution a/`res`.
-fn martin_moyce(res: usize) -> (f64, f64, f64) {
+/// Against Martin & Moyce set A for cases/dam_break_2d at resolution a/`res`, run to the
+/// case's end: mean ΔZ, mean |ΔZ| (T ≤ 3) and the front speed ratio, and the front's course
+/// error as `eisph study --error front` takes it (lead removed, over the whole run).
+fn martin_moyce(res: usize) -> (f64, f64, f64, FrontError) {
     let a = 0.146;
     let t_scale = (2.0 * 9.81f64 / a).sqrt();
     let dx = a / res as f64;
     let scene =
         case_with("dam_break_2d", &[("simulation.dx_m", &format!("{dx:?}")), ("simulation.snapshots", "false")]);
-    let sim: Vec<(f64, f64)> = front_series::<2>(&scene, 3.05 / t_scale, &[0.73, 0.438])
+    let sim: Vec<(f64, f64)> = front_series::<2>(&scene, scene.simulation.end_time_s, &[0.73, 0.438])
         .into_iter()
         .map(|(t, x)| (t * t_scale, x / a))
         .collect();
@@ -55,26 +57,46 @@ fn martin_moyce(res: usize) -> (f64, f64, f64) {
     let mean = offsets.iter().sum::<f64>() / offsets.len() as f64;
     let slope_sim = reference::least_squares_slope(&sim, 1.5..=3.0).expect("slope");
     let slope_exp = reference::least_squares_slope(&exp, 1.5..=3.0).expect("slope");
+    let course = front_error(&sim, &exp);
     println!(
         "Martin & Moyce at a/{res}: mean ΔZ = {mean:+.3} (numerical front ahead), mean |ΔZ| = {mean_abs:.3} over {} points; \
-         dZ/dT = {slope_sim:.3} vs {slope_exp:.3} measured ({:+.1} %)",
+         dZ/dT = {slope_sim:.3} vs {slope_exp:.3} measured ({:+.1} %); course error {:.4} with the lead {:.3} removed",
         offsets.len(),
-        100.0 * (slope_sim / slope_exp - 1.0)
+        100.0 * (slope_sim / slope_exp - 1.0),
+        course.shifted,
+        course.lead
     );
-    (mean, mean_abs, slope_sim / slope_exp)
+    (mean, mean_abs, slope_sim / slope_exp, course)
 }
 
 /// The experiment's gate took time to open, so an instantaneous release leads it by a
 /// constant time once the surge runs (the offset stops growing after T ≈ 1.2), and the lead
-/// grows as resolution removes numerical damping of the front: ≈ 0.22 at a/20, ≈ 0.27 at
+/// grows as resolution removes numerical damping of the front: ≈ 0.19 at a/20, ≈ 0.23 at
 /// a/40 (the shipped case), both printed and checked.
+///
+/// With that lead removed, the front's course must not get worse as the resolution rises
+/// and must stay within 0.035 (ISPH's 0.030–0.032) at a/10, a/20 and a/40. Measured with the
+/// case's sweeps (τ = 10⁻², cap 32): 0.033 / 0.030 / 0.030, each within ±0.0005 over a ±4 %
+/// change of the Courant number; fixed K = 2 gave 0.032 / 0.043 / 0.049 and K = 4
+/// 0.031 / 0.033 / 0.040, which this fails.
 #[test]
 fn martin_moyce_front() {
-    for res in [20, 40] {
-        let (mean, mean_abs, speed) = martin_moyce(res);
+    const NOISE: f64 = 0.002;
+    let mut course = Vec::new();
+    for res in [10, 20, 40] {
+        let (mean, mean_abs, speed, error) = martin_moyce(res);
         assert!(mean > 0.0, "the front should lead the experiment at a/{res}");
         assert!((speed - 1.0).abs() <= 0.10, "front speed off by {:+.1} % at a/{res}", 100.0 * (speed - 1.0));
         assert!(mean_abs <= 0.3, "mean |ΔZ| = {mean_abs:.3} above 0.3 at a/{res}");
+        assert!(error.shifted <= 0.035, "front course error {:.4} above 0.035 at a/{res}", error.shifted);
+        course.push((res, error.shifted));
+    }
+    for pair in course.windows(2) {
+        let ((coarse, e_coarse), (fine, e_fine)) = (pair[0], pair[1]);
+        assert!(
+            e_fine <= e_coarse + NOISE,
+            "the front course error grows with resolution: {e_coarse:.4} at a/{coarse}, {e_fine:.4} at a/{fine}"
+        );
     }
 }
 

@@ -99,8 +99,9 @@ fn dam_break_3d_is_bitwise_identical_for_any_ranks_and_threads() {
 #[test]
 fn reference_solvers_are_bitwise_identical_for_any_ranks_and_threads() {
     for solver in ["isph", "wcsph"] {
-        let scene = common::case_with(
+        let scene = common::case_without(
             "dam_break_2d",
+            &["pressure.sweep_tolerance"],
             &[
                 ("simulation.dx_m", "0.0073"),
                 ("simulation.output_interval_s", "1.0"),

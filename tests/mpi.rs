@@ -87,7 +87,7 @@ fn stress_under_mpi_finds_the_limits_of_one_rank() {
     let (one, two) = (scratch("stress-1"), scratch("stress-2"));
     let scene = scene_file("dam_break_2d", &["dx_m=0.0073"]);
     let path = scene.0.to_str().unwrap().to_string();
-    let base = ["stress", &path, "--dt-search", "2e-4,2e-3", "--bisections", "3", "--threads", "1", "--out"];
+    let base = ["stress", &path, "--dt-search", "1e-3,1.3e-2", "--bisections", "3", "--threads", "1", "--out"];
     let o =
         Command::new(env!("CARGO_BIN_EXE_eisph")).args(base).arg(&one).current_dir(common::root()).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -161,6 +161,8 @@ fn contract(case: &str, overrides: &[&str]) {
     std::fs::remove_dir_all(&base).ok();
 }
 
+/// The case sweeps until its residual is under τ = 10⁻² (1 to 32 sweeps a step): ε is
+/// reduced over the MPI ranks before each decision, so they sweep alike.
 #[test]
 fn dam_break_2d_under_mpi() {
     contract("dam_break_2d", &["output_interval_s=1.0"]);
@@ -169,14 +171,6 @@ fn dam_break_2d_under_mpi() {
 #[test]
 fn dam_break_3d_under_mpi() {
     contract("dam_break_3d", &["dx_m=0.0146", "output_interval_s=1.0"]);
-}
-
-/// Sweeps chosen per step by the residual (a/20, τ = 10⁻², cap 32: 1 to 32 sweeps a step):
-/// ε is reduced over the MPI ranks before each decision, so they sweep alike.
-#[test]
-fn adaptive_sweeps_under_mpi() {
-    // the value ends the case's `sweeps` line and puts the tolerance under it, in [pressure]
-    contract("dam_break_2d", &["dx_m=0.0073", "output_interval_s=1.0", "sweeps=32\nsweep_tolerance = 1e-2"]);
 }
 
 /// Faces that move every 20 steps under MPI (by the modelled cost; by the measured time

@@ -79,7 +79,7 @@ fn stress_on_three_ranks_finds_the_limits_of_one() {
             "stress",
             "cases/dam_break_2d.toml",
             "--dt-search",
-            "2e-4,2e-3",
+            "2e-4,8e-3",
             "--ranks",
             ranks,
             "--out",

@@ -326,6 +326,9 @@ fn an_isph_solve_that_never_converges_is_warned_about_then_stops_the_run_keeping
         "dam_break_2d",
         &[("solver", "\"isph\"\ntolerance = 1.0e-14\nmax_iterations = 10"), ("sweeps", "1")],
     );
+    // the case's sweep tolerance is eisph's
+    let text = std::fs::read_to_string(&f.0).unwrap();
+    std::fs::write(&f.0, text.replace("sweep_tolerance = 1.0e-2\n", "")).unwrap();
     let dir = scratch("faults");
     let out = dir.join("run");
     let o =
@@ -354,8 +357,14 @@ fn an_unstable_scene_stops_with_its_diagnosis_and_no_nan_in_any_file() {
         &[("solver", "\"wcsph\"\nacoustic_cfl = 4.0"), ("sweeps", "1"), ("cfl", "1.0"), ("max_s", "1.0e-2")],
     );
     let text = std::fs::read_to_string(&f.0).unwrap();
-    std::fs::write(&f.0, text.replace("sweeps = 1", "").replace("alpha = 2.0e-5", "").replace("beta = 0.95", ""))
-        .unwrap();
+    std::fs::write(
+        &f.0,
+        text.replace("sweeps = 1", "")
+            .replace("sweep_tolerance = 1.0e-2", "")
+            .replace("alpha = 2.0e-5", "")
+            .replace("beta = 0.95", ""),
+    )
+    .unwrap();
     let dir = scratch("unstable");
     let out = dir.join("run");
     let o =

@@ -91,20 +91,21 @@ fn extremes_of_alpha_and_sweeps_survive_a_short_still_water_run() {
 
 #[test]
 fn dam_break_dt_bisection_finds_a_finite_stable_limit() {
-    // Measured at a/20 (K = 2 as shipped): largest stable Δt 2.09e-3 s (C = Δt √(2 g H)/dx =
-    // 0.69); at 2.46e-3 s (C = 0.81) the wall guard holds 9 of the 800 fluid particles at wall
-    // faces in one step (check `guard`, t = 0.22 s). (Before the walls took the fluid's
-    // pressure, K = 1: 1.10e-3 s, C = 0.36, a particle through the left wall's layer.)
+    // Measured at a/20 with the case's sweeps (τ = 10⁻², cap 32): largest stable Δt 5.33e-3 s
+    // (C = Δt √(2 g H)/dx = 1.75); at 5.73e-3 s (C = 1.88) the wall guard holds 11 of the 800
+    // fluid particles at wall faces in one step (check `guard`, t = 0.22 s). With fixed K = 2
+    // (shipped before): 2.09e-3 s (C = 0.69). (Before the walls took the fluid's pressure,
+    // K = 1: 1.10e-3 s, C = 0.36, a particle through the left wall's layer.)
     let scene = dam_break();
     let mut opts = StressOptions::new(&scene);
-    opts.dt_search = Some((3e-4, 4e-3));
+    opts.dt_search = Some((1e-3, 1.3e-2));
     opts.bisections = 4;
     let report = stress::stress(&scene, &opts, |r| println!("{r}"), |_| {}).expect("runs").expect("rank 0");
     let search = &report.searches[0];
     println!("{search}");
     let stable = search.largest_stable.expect("the bracket's bottom is stable");
     let (unstable, diagnosis) = search.smallest_unstable.clone().expect("the bracket's top is unstable");
-    assert!(3e-4 < stable && stable < unstable && unstable < 4e-3, "limit inside the bracket: {search}");
+    assert!(1e-3 < stable && stable < unstable && unstable < 1.3e-2, "limit inside the bracket: {search}");
     assert!(unstable / stable < 1.2, "4 bisections of a 13× bracket leave a factor 1.18: {search}");
     assert!(diagnosis.step > 0 && diagnosis.pos.iter().all(|x| x.is_finite()), "{diagnosis}");
     assert_eq!(report.runs.len(), 6, "bottom, top and 4 bisections");
@@ -115,11 +116,11 @@ fn dam_break_dt_bisection_finds_a_finite_stable_limit() {
 
 #[test]
 fn dam_break_far_above_the_limit_stops_with_a_diagnosis() {
-    // Δt = 4e-3 s (C = 1.3, twice the limit found above) and 2e-2 s (C = 6.6). Measured: at
-    // step 31 the wall guard holds 10 of 800 particles (check `guard`); at step 2 a particle
+    // Δt = 1.2e-2 s (C = 3.9, twice the limit found above) and 3e-2 s (C = 9.8). Measured: at
+    // step 10 the wall guard holds more than 1 % of the fluid (check `guard`); at step 2 a particle
     // is behind the floor's wall layer (check `wall`).
     let scene = dam_break();
-    for dt in [4e-3, 2e-2] {
+    for dt in [1.2e-2, 3e-2] {
         let (r, state) = run_2d(&scene, Variant { dt: Some(dt), ..Variant::of(&scene) }, steps(1_000));
         let d = r.failure.clone().unwrap_or_else(|| panic!("Δt = {dt} s must be unstable: {r}"));
         assert!(d.step >= 1 && d.step < 1_000 && d.time > 0.0, "{d}");

@@ -19,7 +19,8 @@ const DX: f64 = 0.0146;
 fn dam_break(pressure: &[(&str, &str)], end: f64, max_steps: usize) -> (Vec<(f64, f64, StepStats)>, Particles<2>) {
     let mut keys = vec![("simulation.dx_m", "0.0146")];
     keys.extend_from_slice(pressure);
-    let scene = common::case_with("dam_break_2d", &keys);
+    // the case's own tolerance out, so that the keys alone choose the sweeps
+    let scene = common::case_without("dam_break_2d", &["pressure.sweep_tolerance"], &keys);
     let (mut solver, _) = setup::solver::<2>(&scene).expect("scene builds");
     let mut steps = Vec::new();
     while solver.time() < end && steps.len() < max_steps {

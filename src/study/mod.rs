@@ -253,7 +253,8 @@ fn product(axes: &[(String, Vec<String>)]) -> Vec<Vec<(String, String)>> {
     out
 }
 
-/// The scene text with `overrides` applied, parsed and validated under `path`'s name.
+/// The scene text with `overrides` applied, parsed and validated under `path`'s name. A
+/// variant on another solver than eisph drops the scene's `sweep_tolerance`.
 pub fn variant(text: &str, path: &Path, overrides: &[(String, String)]) -> Result<Scene, StudyError> {
     let base = Scene::parse(text, path)?;
     let mut doc: toml_edit::DocumentMut =
@@ -283,6 +284,14 @@ pub fn variant(text: &str, path: &Path, overrides: &[(String, String)]) -> Resul
         set("time_step", "dt_s", toml_edit::value(dt_s * dx / base.simulation.dx_m));
     }
     set("simulation", "snapshots", toml_edit::value(false));
+    // sweeps chosen by their residual are eisph's: a variant on another solver drops the
+    // scene's tolerance (one varied along with it is kept, and refused)
+    let other_solver = overrides.iter().any(|(k, v)| k == "pressure" && v != "eisph");
+    if other_solver && !varied("sweep_tolerance") {
+        if let Some(p) = doc.get_mut("pressure").and_then(|p| p.as_table_like_mut()) {
+            p.remove("sweep_tolerance");
+        }
+    }
     Ok(Scene::parse(&doc.to_string(), path)?)
 }
 

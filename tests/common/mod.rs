@@ -15,9 +15,18 @@ pub fn root() -> PathBuf {
 /// A shipped case with values replaced: `("simulation.dx_m", "0.01")`,
 /// `("wall[0].max_m", "[3.0, 2.4]")`; each value is TOML.
 pub fn case_with(name: &str, overrides: &[(&str, &str)]) -> Scene {
+    case_without(name, &[], overrides)
+}
+
+/// [`case_with`] with the keys `removed` (`"pressure.sweep_tolerance"`) taken out first.
+pub fn case_without(name: &str, removed: &[&str], overrides: &[(&str, &str)]) -> Scene {
     let path = root().join("cases").join(format!("{name}.toml"));
     let text = std::fs::read_to_string(&path).expect("case file");
     let mut doc: toml_edit::DocumentMut = text.parse().expect("case parses");
+    for key in removed {
+        let (table, field) = key.rsplit_once('.').unwrap_or_else(|| panic!("{key}: want table.field"));
+        doc[table].as_table_mut().and_then(|t| t.remove(field)).unwrap_or_else(|| panic!("{key}: not in {name}"));
+    }
     for (key, value) in overrides {
         let value: toml_edit::Value = value.parse().unwrap_or_else(|e| panic!("{key} = {value}: {e}"));
         let (table, field) = key.rsplit_once('.').unwrap_or_else(|| panic!("{key}: want table.field"));
