@@ -250,19 +250,7 @@ impl BlockNeighbours {
     #[inline]
     pub fn decode<'b>(&self, local: usize, buf: &'b mut Vec<u32>) -> &'b [u32] {
         let (words, candidates) = self.mask(local);
-        // sized first (a popcount per word), then filled by index: no capacity test per
-        // neighbour
-        buf.resize(words.iter().map(|w| w.count_ones() as usize).sum(), 0);
-        let mut k = 0;
-        for (w, &bits) in words.iter().enumerate() {
-            let at = &candidates[64 * w..];
-            let mut bits = bits;
-            while bits != 0 {
-                buf[k] = at[bits.trailing_zeros() as usize];
-                k += 1;
-                bits &= bits - 1;
-            }
-        }
+        select(words, candidates, buf);
         buf
     }
 
@@ -426,6 +414,97 @@ pub fn brute_force_neighbours<const D: usize>(
     js
 }
 
+/// The candidates whose bits are set in `words`, in candidate order, into `buf` (resized
+/// to them). With AVX2 eight candidates at a time: each byte of the mask picks its set
+/// lanes with one permutation ([`SET_LANES`]) and stores all eight at the count so far,
+/// the next store overwriting the lanes past it (3.5× fewer instructions than a loop over
+/// the set bits, whose per-neighbour store was 12 % of the 3-D step).
+#[inline]
+fn select(words: &[u64], candidates: &[u32], buf: &mut Vec<u32>) {
+    let n = words.iter().map(|w| w.count_ones() as usize).sum::<usize>();
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        buf.resize(n + 8, 0);
+        let k = select_avx2(words, candidates, buf);
+        debug_assert_eq!(k, n);
+        buf.truncate(n);
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        buf.resize(n, 0);
+        let mut k = 0;
+        for (w, &bits) in words.iter().enumerate() {
+            k = select_bits(bits, &candidates[64 * w..], buf, k);
+        }
+    }
+}
+
+/// The set bits of `bits` (up to 64) picking from `at`, written from `out[k]`; the new count.
+#[inline]
+fn select_bits(mut bits: u64, at: &[u32], out: &mut [u32], mut k: usize) -> usize {
+    while bits != 0 {
+        out[k] = at[bits.trailing_zeros() as usize];
+        k += 1;
+        bits &= bits - 1;
+    }
+    k
+}
+
+/// Per byte value: the positions of its set bits, one per byte from the lowest, 0 after.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+const SET_LANES: [u64; 256] = {
+    let mut table = [0u64; 256];
+    let mut byte = 0;
+    while byte < 256 {
+        let (mut lanes, mut n, mut bit) = (0u64, 0, 0);
+        while bit < 8 {
+            if byte & (1 << bit) != 0 {
+                lanes |= (bit as u64) << (8 * n);
+                n += 1;
+            }
+            bit += 1;
+        }
+        table[byte] = lanes;
+        byte += 1;
+    }
+    table
+};
+
+/// [`select`] eight candidates at a time; `out` holds the count plus 8. Returns the count.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline]
+fn select_avx2(words: &[u64], candidates: &[u32], out: &mut [u32]) -> usize {
+    use std::arch::x86_64::{
+        __m256i, _mm_cvtsi64_si128, _mm256_cvtepu8_epi32, _mm256_loadu_si256, _mm256_permutevar8x32_epi32,
+        _mm256_storeu_si256,
+    };
+    let mut k = 0;
+    for (w, &bits) in words.iter().enumerate() {
+        let (mut bits, mut base) = (bits, 64 * w);
+        while bits != 0 {
+            let byte = (bits & 0xff) as usize;
+            if base + 8 <= candidates.len() {
+                // SAFETY: candidates[base..base + 8] is in the slice; the store writes
+                // out[k..k + 8], and k ≤ count (the set bits before this byte) while out
+                // holds count + 8.
+                unsafe {
+                    let lanes = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(SET_LANES[byte] as i64));
+                    let eight = _mm256_loadu_si256(candidates.as_ptr().add(base).cast::<__m256i>());
+                    let picked = _mm256_permutevar8x32_epi32(eight, lanes);
+                    _mm256_storeu_si256(out.as_mut_ptr().add(k).cast::<__m256i>(), picked);
+                }
+                k += byte.count_ones() as usize;
+            } else {
+                // the block's last candidates: no eight to load
+                k = select_bits(byte as u64, &candidates[base..], out, k);
+            }
+            bits >>= 8;
+            base += 8;
+        }
+    }
+    k
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -506,5 +585,33 @@ mod tests {
         let x = Vector([0.33, 0.27]);
         assert_eq!(a.global_coords(x), b.global_coords(x));
         assert_eq!(b.lo(), [2, 0]);
+    }
+
+    /// The eight-at-a-time selection gives what a loop over the set bits gives, for masks
+    /// of every density and candidate lists that end inside a byte.
+    #[test]
+    fn select_matches_the_set_bits_in_order() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut buf = Vec::new();
+        for len in [0usize, 1, 7, 8, 9, 63, 64, 65, 130, 257] {
+            let candidates: Vec<u32> = (0..len as u32).map(|c| 1000 + 3 * c).collect();
+            for density in 0..4 {
+                let mut words: Vec<u64> =
+                    (0..len.div_ceil(64)).map(|_| (0..density).fold(!0, |m, _| m & next())).collect();
+                if let Some(last) = words.last_mut().filter(|_| len % 64 != 0) {
+                    *last &= (1u64 << (len % 64)) - 1;
+                }
+                let want: Vec<u32> =
+                    (0..len).filter(|&c| words[c / 64] >> (c % 64) & 1 == 1).map(|c| candidates[c]).collect();
+                super::select(&words, &candidates, &mut buf);
+                assert_eq!(buf, want, "{len} candidates, density 2^-{density}");
+            }
+        }
     }
 }

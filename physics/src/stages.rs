@@ -312,7 +312,7 @@ fn away_from<const D: usize>(pairs: impl Iterator<Item = (Vector<D>, f64)>) -> V
 /// One Jacobi update from the neighbour sums [O17 eq. 6].
 #[inline]
 fn jacobi<const D: usize>(c: &Constants, sums: &RowSums<D>, source: f64, wet: bool) -> f64 {
-    let denominator = sums.a.max(c.a0) - sums.mirrored;
+    let denominator = sums.a.max(c.a0) - sums.mirror.a;
     if wet && denominator > 0.0 { c.clamp((sums.ap - source) / denominator) } else { 0.0 }
 }
 
@@ -323,48 +323,55 @@ struct RowSums<const D: usize> {
     a: f64,
     /// Σ_j a_ij p̃_j.
     ap: f64,
-    /// Σ_b a_ib over boundary neighbours that mirror particle i (moved to the left side),
-    /// Σ_b a_ib (x_b − x_i), and Σ_b ∇W_ib (towards the wall).
-    mirrored: f64,
+    /// The boundary neighbours that mirror particle i.
+    mirror: MirrorSums<D>,
+}
+
+/// Sums over the boundary neighbours b that mirror particle i. With extrapolated walls a
+/// fluid row sees a wall or dummy neighbour b as p̃_b = p_i + ρ0 a_i·(x_b − x_i), the
+/// Neumann condition ∂p/∂n = ρ0 a_i·n that the extrapolation stands for, taken implicitly in
+/// p_i (so a_ib moves to the left side); a_i, the particle's [`mirror_acceleration`] in the
+/// frame of the walls (moving at u*_b, accelerating at a_b), is added by
+/// [`RowSums::finish`].
+/// Out of line: with one `add` for both kinds Σ a p stayed in memory, a store and a load
+/// per pair on the source term's critical path.
+#[derive(Clone, Copy)]
+struct MirrorSums<const D: usize> {
+    /// Σ_b a_ib, Σ_b a_ib (x_b − x_i), and Σ_b ∇W_ib (towards the wall).
+    a: f64,
     offset: Vector<D>,
     towards_wall: Vector<D>,
-    /// Σ_b a_ib u*_b and Σ_b a_ib a_b over the same neighbours (the walls' motion).
+    /// Σ_b a_ib u*_b and Σ_b a_ib a_b (the walls' motion).
     motion: [Vector<D>; 2],
 }
 
-impl<const D: usize> RowSums<D> {
+impl<const D: usize> MirrorSums<D> {
     fn new() -> Self {
         let zero = Vector::ZERO;
-        Self { a: 0.0, ap: 0.0, mirrored: 0.0, offset: zero, towards_wall: zero, motion: [zero; 2] }
+        Self { a: 0.0, offset: zero, towards_wall: zero, motion: [zero; 2] }
     }
 
-    /// Adds neighbour j of row i: r = x_i − x_j, F(|r|). With extrapolated walls a fluid
-    /// row sees a wall or dummy neighbour b as p̃_b = p_i + ρ0 a_i·(x_b − x_i), the Neumann
-    /// condition ∂p/∂n = ρ0 a_i·n that the extrapolation stands for, taken implicitly in
-    /// p_i; a_i, the particle's [`mirror_acceleration`] in the frame of the walls (moving at
-    /// `mirror`'s u*_b, accelerating at its a_b), is added by [`Self::finish`].
-    #[inline]
-    fn add(&mut self, a: f64, p_j: f64, mirror: Option<(Vector<D>, Vector<D>)>, r: Vector<D>, f: f64) {
+    /// Adds boundary neighbour b of row i: a_ib, r = x_i − x_b, F(|r|), u*_b and a_b.
+    #[inline(never)]
+    fn add(&mut self, a: f64, r: Vector<D>, f: f64, (u_b, a_b): (Vector<D>, Vector<D>)) {
         self.a += a;
-        if let Some((u_b, a_b)) = mirror {
-            self.mirrored += a;
-            self.offset -= r * a;
-            self.towards_wall += r * f;
-            self.motion[0] += u_b * a;
-            self.motion[1] += a_b * a;
-        } else {
-            self.ap += a * p_j;
-        }
+        self.offset -= r * a;
+        self.towards_wall += r * f;
+        self.motion[0] += u_b * a;
+        self.motion[1] += a_b * a;
     }
+}
 
+impl<const D: usize> RowSums<D> {
     /// Adds the mirrored neighbours' ρ0 a_i·Σ_b a_ib (x_b − x_i) for a particle at `u_star`.
     #[inline]
     fn finish(&mut self, c: &Constants, u_star: Vector<D>, g: Vector<D>, dt: f64) {
-        if self.mirrored > 0.0 {
-            let n = self.towards_wall.norm();
-            let into_wall = if n > 0.0 { self.towards_wall * (1.0 / n) } else { Vector::ZERO };
-            let [u_b, a_b] = self.motion.map(|v| v * (1.0 / self.mirrored));
-            self.ap += c.rho0 * mirror_acceleration(c, into_wall, u_star - u_b, g - a_b, dt).dot(self.offset);
+        let m = &self.mirror;
+        if m.a > 0.0 {
+            let n = m.towards_wall.norm();
+            let into_wall = if n > 0.0 { m.towards_wall * (1.0 / n) } else { Vector::ZERO };
+            let [u_b, a_b] = m.motion.map(|v| v * (1.0 / m.a));
+            self.ap += c.rho0 * mirror_acceleration(c, into_wall, u_star - u_b, g - a_b, dt).dot(m.offset);
         }
     }
 }
@@ -423,7 +430,7 @@ pub fn source_sweep<const D: usize>(
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
-        let mut sums = RowSums::new();
+        let (mut a_sum, mut ap, mut mirror) = (0.0, 0.0, MirrorSums::new());
         let mut wet = false;
         match kind[i] {
             Kind::Dummy => {
@@ -444,12 +451,15 @@ pub fn source_sweep<const D: usize>(
                 pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
                 for (n, &j) in js.iter().enumerate() {
                     let j = j as usize;
-                    let (r, f) = (pairs.r[n], pairs.f[n]);
+                    let (r, f, a) = (pairs.r[n], pairs.f[n], pairs.a[n]);
                     div += c.mass * (vel_star[j] - ui).dot(r * f);
-                    let mirror = (mirror_walls && !kind[j].is_water()).then(|| (vel_star[j], m.acc(j)));
-                    sums.add(pairs.a[n], p[j], mirror, r, f);
+                    a_sum += a;
+                    if mirror_walls && !kind[j].is_water() {
+                        mirror.add(a, r, f, (vel_star[j], m.acc(j)));
+                    } else {
+                        ap += a * p[j];
+                    }
                 }
-                sums.finish(c, ui, gravity, dt);
             }
             Kind::Wall if c.wall_pressure == WallPressure::Extrapolated => {
                 source_out[li] = 0.0;
@@ -469,9 +479,15 @@ pub fn source_sweep<const D: usize>(
                         div += c.mass * vel_star[j].dot(n) * n.dot(r * f);
                         wet = true;
                     }
-                    sums.add(c.laplacian_weight(r2, f), p[j], None, r, f);
+                    let a = c.laplacian_weight(r2, f);
+                    a_sum += a;
+                    ap += a * p[j];
                 }
             }
+        }
+        let mut sums = RowSums { a: a_sum, ap, mirror };
+        if kind[i] == Kind::Fluid {
+            sums.finish(c, vel_star[i], gravity, dt);
         }
         let b = source_of(c, div, rho[i], dt);
         source_out[li] = b;
@@ -509,7 +525,7 @@ pub fn pressure_sweep<const D: usize>(
             }
             _ => {
                 let xi = pos[i];
-                let mut sums = RowSums::new();
+                let (mut a_sum, mut ap, mut mirror) = (0.0, 0.0, MirrorSums::new());
                 let fluid = kind[i] == Kind::Fluid;
                 let mut wet = fluid;
                 let js = nb.decode(li, &mut list);
@@ -517,11 +533,16 @@ pub fn pressure_sweep<const D: usize>(
                 pairs.weigh(|r2, f| c.laplacian_weight(r2, f));
                 for (n, &j) in js.iter().enumerate() {
                     let j = j as usize;
-                    let (r, f) = (pairs.r[n], pairs.f[n]);
-                    let mirror = (fluid && mirror_walls && !kind[j].is_water()).then(|| (vel_star[j], m.acc(j)));
-                    sums.add(pairs.a[n], p[j], mirror, r, f);
+                    let a = pairs.a[n];
+                    a_sum += a;
+                    if fluid && mirror_walls && !kind[j].is_water() {
+                        mirror.add(a, pairs.r[n], pairs.f[n], (vel_star[j], m.acc(j)));
+                    } else {
+                        ap += a * p[j];
+                    }
                     wet |= kind[j].is_water();
                 }
+                let mut sums = RowSums { a: a_sum, ap, mirror };
                 sums.finish(c, vel_star[i], gravity, dt);
                 jacobi(c, &sums, source[i], wet)
             }
