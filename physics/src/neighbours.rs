@@ -417,8 +417,8 @@ pub fn brute_force_neighbours<const D: usize>(
 /// The candidates whose bits are set in `words`, in candidate order, into `buf` (resized
 /// to them). With AVX2 eight candidates at a time: each byte of the mask picks its set
 /// lanes with one permutation ([`SET_LANES`]) and stores all eight at the count so far,
-/// the next store overwriting the lanes past it (3.5× fewer instructions than a loop over
-/// the set bits, whose per-neighbour store was 12 % of the 3-D step).
+/// the next store overwriting the lanes past it: 2.3× fewer instructions than a loop over
+/// the set bits, whose store per neighbour behind a bit scan was 12 % of the 3-D step.
 #[inline]
 fn select(words: &[u64], candidates: &[u32], buf: &mut Vec<u32>) {
     let n = words.iter().map(|w| w.count_ones() as usize).sum::<usize>();
