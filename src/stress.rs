@@ -1157,12 +1157,11 @@ impl Meter {
 }
 
 /// Header of `stress.csv`.
-const RUNS_HEADER: &str = "alpha,sweeps,dt_mode,dt_min_s,dt_max_s,courant,steps,time_s,fluid,ke_end,ke_max,\
+const RUNS_HEADER: &str = "alpha,sweeps,sweep_tolerance,dt_mode,dt_min_s,dt_max_s,courant,steps,time_s,fluid,ke_end,ke_max,\
 energy_change,max_speed_m_s,noise_pa,noise_rel,noise_max_rel,through_walls,lost,status,check,step,diagnosis";
 
 /// Header of `dt_search.csv`.
-const SEARCH_HEADER: &str =
-    "alpha,sweeps,lo_s,hi_s,largest_stable_s,courant_stable,smallest_unstable_s,courant_unstable,diagnosis";
+const SEARCH_HEADER: &str = "alpha,sweeps,sweep_tolerance,lo_s,hi_s,largest_stable_s,courant_stable,smallest_unstable_s,courant_unstable,diagnosis";
 
 /// A CSV field: empty when the value is missing, quoted text.
 fn opt(v: Option<f64>) -> String {
@@ -1180,9 +1179,10 @@ fn runs_csv(runs: &[RunReport]) -> String {
         let noise = g.noise;
         let _ = writeln!(
             s,
-            "{:e},{},{},{:e},{:e},{:.4},{},{:e},{},{:e},{:e},{:e},{:e},{},{},{},{},{},{},{},{},{}",
+            "{:e},{},{},{},{:e},{:e},{:.4},{},{:e},{},{:e},{:e},{:e},{:e},{},{},{},{},{},{},{},{},{}",
             v.alpha,
             v.sweeps,
+            opt(v.sweep_tolerance),
             if v.dt.is_some() { "fixed" } else { "scene" },
             g.dt_min,
             g.dt_max,
@@ -1214,9 +1214,10 @@ fn searches_csv(searches: &[DtSearch]) -> String {
         let unstable = d.smallest_unstable.as_ref();
         let _ = writeln!(
             s,
-            "{:e},{},{:e},{:e},{},{},{},{},{}",
+            "{:e},{},{},{:e},{:e},{},{},{},{},{}",
             d.alpha,
             d.sweeps,
+            opt(d.sweep_tolerance),
             d.bracket.0,
             d.bracket.1,
             opt(d.largest_stable),

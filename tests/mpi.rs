@@ -98,7 +98,7 @@ fn stress_under_mpi_finds_the_limits_of_one_rank() {
     let read = |p: &Path, f: &str| std::fs::read_to_string(p.join(f)).unwrap();
     assert_eq!(read(&one, "dt_search.csv"), read(&two, "dt_search.csv"), "the same limit, check, step and particle");
     let decided =
-        |t: String| -> Vec<String> { t.lines().map(|l| l.split(',').skip(18).collect::<Vec<_>>().join(",")).collect() };
+        |t: String| -> Vec<String> { t.lines().map(|l| l.split(',').skip(19).collect::<Vec<_>>().join(",")).collect() };
     assert_eq!(
         decided(read(&one, "stress.csv")),
         decided(read(&two, "stress.csv")),
