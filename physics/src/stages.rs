@@ -333,6 +333,7 @@ struct RowSums<const D: usize> {
 /// p_i (so a_ib moves to the left side); a_i, the particle's [`mirror_acceleration`] in the
 /// frame of the walls (moving at u*_b, accelerating at a_b), is added by
 /// [`RowSums::finish`].
+///
 /// Out of line: with one `add` for both kinds Σ a p stayed in memory, a store and a load
 /// per pair on the source term's critical path.
 #[derive(Clone, Copy)]
@@ -485,10 +486,9 @@ pub fn source_sweep<const D: usize>(
                 }
             }
         }
+        // (a solved wall's row has no mirrored neighbours: `finish` adds nothing to it)
         let mut sums = RowSums { a: a_sum, ap, mirror };
-        if kind[i] == Kind::Fluid {
-            sums.finish(c, vel_star[i], gravity, dt);
-        }
+        sums.finish(c, vel_star[i], gravity, dt);
         let b = source_of(c, div, rho[i], dt);
         source_out[li] = b;
         p_out[li] = if kind[i] == Kind::Fluid && c.free_surface(rho[i]) { 0.0 } else { jacobi(c, &sums, b, wet) };
