@@ -90,6 +90,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         lattice_normalisation: true,
         ghost_surface: true,
         shifting: None,
+        gradient: Default::default(),
         time_step: TimeStepPolicy::Fixed { dt: 0.05 * h / (2.0 * G * column_height).sqrt() },
     }
 }

@@ -7,6 +7,7 @@ use eisph_physics::PressureModel;
 use eisph_physics::boundary::Growth;
 use eisph_physics::lattice::transverse_stability;
 use eisph_physics::neighbours::CellGrid;
+use eisph_physics::stages::PressureGradient;
 use eisph_physics::{Particles, Vector};
 use std::fmt::Write as _;
 use thiserror::Error;
@@ -41,6 +42,14 @@ pub fn warnings(scene: &Scene) -> Vec<String> {
              still water will stir at ~0.1 m/s. h/dx = 1.4 is stable.",
             params.kernel, params.h_over_dx
         ));
+    }
+    if scene.pressure.gradient == PressureGradient::Corrected {
+        w.push(
+            "pressure.gradient = \"corrected\" has no force that keeps the particle lattice in order: still water does \
+             not hold (cases/hydrostatic_2d at dx = 0.05: pressure error 15 % against 0.43 %, |u| up to 2 m/s); it is \
+             for impact runs (README, \"Pressure gradient\")."
+                .to_string(),
+        );
     }
     let boxes = scene.fluid_blocks.iter().enumerate().map(|(i, b)| (format!("fluid_block[{i}]"), &b.min_m, &b.max_m));
     let walls = scene

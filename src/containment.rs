@@ -388,7 +388,7 @@ pub struct Containment {
     /// beyond 0.5).
     pub deepest_behind_face_dx: f64,
     /// Particle-steps at which the wall guard limited a fluid particle's normal velocity
-    /// (`eisph_physics::stages::pressure_acceleration`), and the largest count in one step.
+    /// (`eisph_physics::correction::pressure_acceleration`), and the largest count in one step.
     pub wall_guard_activations: u64,
     pub wall_guard_max_per_step: usize,
     pub first_through_wall: Option<FirstCrossing>,

@@ -7,6 +7,7 @@
 
 use eisph_physics::KernelKind;
 use eisph_physics::WallPressure;
+use eisph_physics::stages::PressureGradient;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::ops::Range;
@@ -325,6 +326,10 @@ pub struct Pressure {
     /// surface row is not shifted.
     #[serde(default)]
     pub shifting_surface: f64,
+    /// eisph, isph: the pressure gradient's form in the correction
+    /// (`eisph_physics::correction`): "symmetric" (default) or "corrected".
+    #[serde(default)]
+    pub gradient: PressureGradient,
     /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -404,6 +409,7 @@ impl Default for Pressure {
             shifting: 0.0,
             shifting_max_over_dx: default_shifting_max(),
             shifting_surface: 0.0,
+            gradient: PressureGradient::default(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             sound_speed_m_s: None,
@@ -745,6 +751,9 @@ impl Scene {
         }
         if p.shifting > 0.0 && p.solver == PressureSolver::Wcsph {
             return Err(invalid("pressure.shifting", "applies to eisph and isph (wcsph has δ-SPH diffusion)"));
+        }
+        if p.gradient != PressureGradient::Symmetric && p.solver == PressureSolver::Wcsph {
+            return Err(invalid("pressure.gradient", "applies to eisph and isph (wcsph keeps its symmetric gradient)"));
         }
         if !(p.shifting_max_over_dx > 0.0 && p.shifting_max_over_dx <= 0.5) {
             return Err(invalid(

@@ -70,6 +70,7 @@ pub fn params(scene: &Scene) -> Params {
             max_over_dx: p.shifting_max_over_dx,
             surface: p.shifting_surface,
         }),
+        gradient: p.gradient,
         time_step: match scene.time_step {
             TimeStep::Fixed { dt_s } => TimeStepPolicy::Fixed { dt: dt_s },
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {

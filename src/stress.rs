@@ -14,7 +14,7 @@
 //! - `domain`: no fluid particle outside the scene's domain box (a lost particle);
 //! - `ke` (only when a bound is given): KE / (M g H) after settling stays below it, for
 //!   still water whose slow growth never trips the other checks;
-//! - `guard`: the wall guard (`eisph_physics::stages::pressure_acceleration`) held at most
+//! - `guard`: the wall guard (`eisph_physics::correction::pressure_acceleration`) held at most
 //!   [`GUARD_SHARE`] of the fluid at wall faces in the step: beyond that the walls hold the
 //!   fluid by kinematics, not by pressure, and the step is too long for the flow.
 //!

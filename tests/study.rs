@@ -118,6 +118,27 @@ fn wall_damping_is_varied() {
     axis_is_applied("dx=0.1,end_time=0.2,wall_damping=0,0.1", "wall_damping", ["0", "0.1"], "wall-damping");
 }
 
+/// The corrected pressure gradient on the dam break at a/10: both forms keep the front course
+/// within the test's 0.035 of Martin & Moyce (measured 0.0329 symmetric, 0.0326 corrected),
+/// and the two runs differ. `eisph check` warns of the corrected form's still water.
+#[test]
+fn gradient_is_varied() {
+    let out = study("cases/dam_break_2d.toml", "dx=0.0146,gradient=symmetric,corrected", "gradient");
+    let rows = read_csv(&out.join("study.csv"));
+    assert_eq!(rows.len(), 2);
+    let error = |v: &str| number(rows.iter().find(|r| r["gradient"] == v).expect("row"), "error");
+    for form in ["symmetric", "corrected"] {
+        assert!(error(form) <= 0.035, "{form}: front course error {}", error(form));
+    }
+    assert_ne!(error("symmetric"), error("corrected"), "gradient was not applied");
+    std::fs::remove_dir_all(&out).ok();
+    let warned = |form: &str| {
+        let scene = common::case_with("dam_break_2d", &[("pressure.gradient", &format!("{form:?}"))]);
+        eisph::check::warnings(&scene).iter().any(|w| w.contains("pressure.gradient"))
+    };
+    assert!(warned("corrected") && !warned("symmetric"));
+}
+
 /// `sweeps_per_step` counts the Jacobi sweeps: K of a fixed-K variant exactly, and at
 /// least one and at most the cap with a tolerance.
 #[test]
@@ -147,6 +168,8 @@ fn bad_vary_exits_2_before_running() {
         ("dx=-0.1", "simulation.dx_m"),
         ("kernel=gaussian", "simulation.kernel"),
         ("wall_damping=1.5", "pressure.wall_damping"),
+        ("gradient=steep", "pressure.gradient"),
+        ("pressure=wcsph,gradient=corrected", "pressure.gradient"),
     ] {
         let o = eisph(&["study", "cases/hydrostatic_2d.toml", "--vary", vary, "--out", out.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);

@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod boundary;
+pub mod correction;
 pub mod error;
 pub mod exchange;
 pub mod geometry;

@@ -3,7 +3,7 @@
 
 use crate::kernel::{Kernel, KernelKind};
 use crate::shifting::{ShiftConstants, Shifting};
-use crate::stages::{self, Constants, WallPressure, Wcsph};
+use crate::stages::{self, Constants, PressureGradient, WallPressure, Wcsph};
 use serde::{Deserialize, Serialize};
 
 /// How Δt is chosen.
@@ -74,6 +74,9 @@ pub struct Params {
     /// Particle shifting in the correction ([`crate::shifting`]; none: off).
     #[serde(default)]
     pub shifting: Option<Shifting>,
+    /// The pressure gradient's form in the correction ([`crate::correction`]).
+    #[serde(default)]
+    pub gradient: PressureGradient,
     pub time_step: TimeStepPolicy,
 }
 
@@ -114,6 +117,7 @@ impl Params {
             wall_gap: 0.5 * self.dx,
             wall_damping: self.wall_damping,
             shifting: self.shifting.map(|s| ShiftConstants::new(&s, &kernel, self.dx, dim, self.rho0)),
+            gradient: self.gradient,
         }
     }
 

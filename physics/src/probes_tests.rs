@@ -27,6 +27,7 @@ fn constants(d: usize) -> Constants {
         wall_gap: 0.5 * DX,
         wall_damping: 0.0,
         shifting: None,
+        gradient: Default::default(),
     }
 }
 

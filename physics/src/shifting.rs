@@ -274,6 +274,7 @@ mod tests {
             lattice_normalisation: true,
             ghost_surface: true,
             shifting: None,
+            gradient: Default::default(),
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         };
         let c = p.constants(2);

@@ -10,6 +10,7 @@
 //! run; migration comes with the neighbour search at the end of the step. ISPH replaces
 //! the sweeps by a solve ([`crate::isph`]), WCSPH the whole step ([`crate::wcsph`]).
 
+use crate::correction;
 use crate::error::{ExchangeError, SolverError};
 use crate::exchange::{Exchange, Field, Local};
 use crate::inflow::{Inflow, InflowTally};
@@ -41,7 +42,7 @@ pub struct StepStats {
     /// Owned particles of all subdomains after the step's migration.
     pub particles: usize,
     /// Fluid particles of all subdomains whose normal velocity the wall guard limited
-    /// ([`stages::pressure_acceleration`]).
+    /// ([`correction::pressure_acceleration`]).
     pub guarded: usize,
     /// Of this subdomain's, the id of the one whose normal speed it cut most and that cut
     /// [m/s] (not reduced over subdomains).
@@ -654,16 +655,16 @@ impl<const D: usize> Solver<D> {
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
         let (blocks, _, ps) = self.sub.stage_view_mut();
-        let (kind, pos, rho, vel) = (&ps.kind, &ps.pos, &ps.rho, &mut ps.vel);
+        let (kind, pos, rho, p, vel) = (&ps.kind, &ps.pos, &ps.rho, &ps.p, &mut ps.vel);
         let s = &mut self.scratch;
-        stages::pressure_over_density2(&ps.p, rho, &mut s.p_next);
+        correction::pressure_over_density2(p, rho, &mut s.p_next);
         let (vel_star, p_over_rho2) = (&s.vel_star, &s.p_next);
         let shift = Optional((!s.shift.is_empty()).then_some(&mut s.shift[..]));
         run.run(
             "correct",
             blocks,
             ((&mut vel[..], &mut s.source[..]), (&mut s.guard[..], shift)),
-            &|b, out| stages::pressure_acceleration(&c, b, kind, pos, rho, p_over_rho2, vel_star, dt, out),
+            &|b, out| correction::pressure_acceleration(&c, b, kind, pos, rho, (p, p_over_rho2), vel_star, dt, out),
             None,
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })?;

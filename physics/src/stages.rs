@@ -57,10 +57,9 @@
 
 use crate::kernel::Kernel;
 use crate::neighbours::BlockNeighbours;
-use crate::outputs::Optional;
 use crate::pairs::Pairs;
 use crate::particles::Kind;
-use crate::shifting::{ShiftConstants, ShiftSums};
+use crate::shifting::ShiftConstants;
 use crate::vector::Vector;
 
 /// How the pressure of wall particles is found by EISPH and ISPH (WCSPH has its own
@@ -75,6 +74,17 @@ pub enum WallPressure {
     /// Solved in the pressure equation like fluid particles [A12]; under impact the walls
     /// lag the fluid and let particles through (kept for comparison with the seed method).
     Solved,
+}
+
+/// The form of the pressure gradient in the correction ([`crate::correction`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureGradient {
+    /// −Σ m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij: momentum-conserving.
+    #[default]
+    Symmetric,
+    /// −M⁻¹ Σ V (p_j − p_i) ∇W_ij / ρ0: exact for a linear pressure.
+    Corrected,
 }
 
 /// Constants every stage reads.
@@ -108,6 +118,8 @@ pub struct Constants {
     pub wall_damping: f64,
     /// Particle shifting in the correction (none: off).
     pub shifting: Option<ShiftConstants>,
+    /// The form of the pressure gradient in the correction.
+    pub gradient: PressureGradient,
 }
 
 impl Constants {
@@ -547,108 +559,6 @@ pub fn pressure_sweep<const D: usize>(
                 jacobi(c, &sums, source[i], wet)
             }
         };
-    }
-}
-
-/// p/ρ² of every stored particle, the term the correction's symmetric gradient reads per
-/// pair (computed once per particle instead of once per pair).
-pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
-    out.clear();
-    out.extend(p.iter().zip(rho).map(|(&p, &rho)| p / (rho * rho)));
-}
-
-/// The outputs of [`pressure_acceleration`]: (u, |a|²) and (the guard's cut, the shift).
-pub type CorrectionOut<'a, const D: usize> =
-    ((&'a mut [Vector<D>], &'a mut [f64]), (&'a mut [f64], Optional<'a, Vector<D>>));
-
-/// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
-/// (symmetric form, from [`pressure_over_density2`]) limited by the wall guard below, and
-/// their new velocity u = u* + Δt a. The first output holds the velocity at the start of
-/// the step and receives u (walls and dummies keep theirs, and no other particle's is
-/// read); the second receives |(u − u_n)/Δt|² (0 for walls and dummies), the third the
-/// normal speed the guard took away (0 where it did nothing), the fourth the particle
-/// shift when shifting is on.
-///
-/// Wall guard (no penetration of the wall face): a fluid particle whose new centre
-/// x + Δt u would come closer than dx/2 to the wall particle layer — behind the wall's
-/// face — keeps only the part of its normal velocity that brings it to the face, and none
-/// while it is there:
-///
-/// ```text
-/// n = −Σ_b ∇W_ib / |Σ_b ∇W_ib| (b: wall and dummy neighbours; into the fluid),
-/// d = (x_i − x_w)·n (w: the nearest wall particle),
-/// (u − u*_w)·n ← max((u − u*_w)·n, min(0, (dx/2 − d)/Δt))   (u*_w: w's velocity at the end
-///                                                           of the step, 0 for fixed walls)
-/// ```
-///
-/// The pressure holds fluid off the walls wherever it acts; free-surface particles have
-/// p = 0 and nothing but this guard stops a thin jet thrown against a wall
-/// (cases/dam_break_2d_marrone: a sheet running up the far wall put one centre 0.58 dx
-/// behind its face).
-#[allow(clippy::too_many_arguments)]
-pub fn pressure_acceleration<const D: usize>(
-    c: &Constants,
-    nb: &BlockNeighbours,
-    kind: &[Kind],
-    pos: &[Vector<D>],
-    rho: &[f64],
-    p_over_rho2: &[f64],
-    vel_star: &[Vector<D>],
-    dt: f64,
-    ((vel_out, accel2_out), (guard_out, mut shift_out)): CorrectionOut<'_, D>,
-) {
-    let k = &c.kernel;
-    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
-    for (li, i) in nb.range().enumerate() {
-        guard_out[li] = 0.0;
-        accel2_out[li] = 0.0;
-        if let Some(s) = shift_out.0.as_deref_mut() {
-            s[li] = Vector::ZERO;
-        }
-        if kind[i] != Kind::Fluid {
-            continue;
-        }
-        let xi = pos[i];
-        let pi = p_over_rho2[i];
-        let mut grad = Vector::ZERO;
-        let mut towards_boundary = Vector::ZERO;
-        let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
-        let mut order = ShiftSums::new();
-        let js = nb.decode(li, &mut list);
-        pairs.load(k, xi, js, pos, false);
-        for (n, &j) in js.iter().enumerate() {
-            let j = j as usize;
-            let (r, r2, f) = (pairs.r[n], pairs.r2[n], pairs.f[n]);
-            grad += r * (c.mass * (pi + p_over_rho2[j]) * f);
-            if let Some(s) = &c.shifting {
-                order.add(s, (r, f), kind[j], (rho[j], rho[i]));
-            }
-            if !kind[j].is_water() {
-                towards_boundary += r * f;
-                if kind[j] == Kind::Wall && r2 < nearest_wall.0 {
-                    nearest_wall = (r2, r, j);
-                }
-            }
-        }
-        let mut acc = -grad;
-        let norm = towards_boundary.norm();
-        if nearest_wall.0.is_finite() && norm > 0.0 {
-            let n = towards_boundary * (-1.0 / norm);
-            let d = nearest_wall.1.dot(n);
-            let un = (vel_star[i] + acc * dt - vel_star[nearest_wall.2]).dot(n);
-            let floor = ((c.wall_gap - d) / dt).min(0.0);
-            if un < floor {
-                acc += n * ((floor - un) / dt);
-                guard_out[li] = floor - un;
-            }
-        }
-        let u = vel_star[i] + acc * dt;
-        if let (Some(s), Some(out)) = (&c.shifting, shift_out.0.as_deref_mut()) {
-            out[li] = order.shift(s, (rho[i], u.norm(), dt), (&pairs.r, js, kind));
-        }
-        let a = (u - vel_out[li]) * (1.0 / dt);
-        vel_out[li] = u;
-        accel2_out[li] = a.norm2();
     }
 }
 

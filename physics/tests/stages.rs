@@ -413,19 +413,19 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     // no walls: the wall guard never acts
     let still = vec![Vector::ZERO; ps.len()];
     let mut p_over_rho2 = Vec::new();
-    stages::pressure_over_density2(&ps.p, &ps.rho, &mut p_over_rho2);
+    eisph_physics::correction::pressure_over_density2(&ps.p, &ps.rho, &mut p_over_rho2);
     // from rest (u* = u_n = 0, the output's start) over Δt = 1 the new velocity is the
     // acceleration, bit for bit
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
         let mut guard = vec![0.0; out.len()];
         let mut accel2 = vec![0.0; out.len()];
-        stages::pressure_acceleration(
+        eisph_physics::correction::pressure_acceleration(
             &c,
             bl,
             &ps.kind,
             &ps.pos,
             &ps.rho,
-            &p_over_rho2,
+            (&ps.p, &p_over_rho2),
             &still,
             1.0,
             ((out, &mut accel2), (&mut guard, Optional(None))),

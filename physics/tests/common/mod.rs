@@ -37,6 +37,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         lattice_normalisation: normalise,
         ghost_surface: false,
         shifting: None,
+        gradient: Default::default(),
         time_step: TimeStepPolicy::Fixed { dt: 5e-4 },
     }
 }
