@@ -47,9 +47,9 @@ pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
 pub type CorrectionOut<'a, const D: usize> =
     ((&'a mut [Vector<D>], &'a mut [f64]), (&'a mut [f64], Optional<'a, Vector<D>>));
 
-/// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩
-/// (in the scene's [`PressureGradient`]; the symmetric form from
-/// [`pressure_over_density2`], the corrected one from the pressures themselves) limited by the wall guard below, and
+/// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩ (in
+/// the scene's [`PressureGradient`]: the symmetric form from [`pressure_over_density2`],
+/// the corrected one from the pressures themselves) limited by the wall guard below, and
 /// their new velocity u = u* + Δt a. The first output holds the velocity at the start of
 /// the step and receives u (walls and dummies keep theirs, and no other particle's is
 /// read); the second receives |(u − u_n)/Δt|² (0 for walls and dummies), the third the
