@@ -215,33 +215,10 @@ fn solve_positive_definite<const D: usize>(mut m: [[f64; D]; D], g: Vector<D>, d
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::KernelKind;
-    use crate::params::{Params, PressureModel, TimeStepPolicy};
-    use crate::stages::WallPressure;
+    use crate::params::Params;
 
     fn constants(dim: usize) -> (Constants, f64) {
-        let p = Params {
-            dx: 0.01,
-            h_over_dx: 1.4,
-            kernel: KernelKind::WendlandC2,
-            rho0: 1000.0,
-            nu: 1e-6,
-            gravity: 9.81,
-            gravity_ramp: 0.0,
-            alpha: 0.0,
-            beta: 0.95,
-            sweeps: 1,
-            sweep_tolerance: None,
-            pressure: PressureModel::Eisph,
-            wall_pressure: WallPressure::Extrapolated,
-            wall_damping: 0.1,
-            allow_negative_pressure: false,
-            lattice_normalisation: true,
-            ghost_surface: true,
-            shifting: None,
-            gradient: PressureGradient::Corrected,
-            time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
-        };
+        let p = Params { gradient: PressureGradient::Corrected, ..Params::for_tests() };
         (p.constants(dim), p.dx)
     }
 
@@ -280,7 +257,7 @@ mod tests {
     fn linear_pressure_is_exact<const D: usize>() {
         let (c, dx) = constants(D);
         let slope = Vector::<D>(std::array::from_fn(|a| 1.0e4 * (1.0 + a as f64)));
-        for (jitter, plain_error_at_least) in [(0.0, 0.0), (0.3, 1e-2)] {
+        for jitter in [0.0, 0.3] {
             let pos = neighbourhood::<D>(dx, jitter);
             let i = pos.len() - 1;
             let p: Vec<f64> = pos.iter().map(|x| 2.0e3 + slope.dot(*x)).collect();
@@ -298,7 +275,7 @@ mod tests {
             if jitter == 0.0 {
                 assert!(plain_error < 1e-9, "{D}-D lattice: M = I, so the plain sum is exact too ({plain_error})");
             } else {
-                assert!(plain_error > plain_error_at_least, "{D}-D, jitter {jitter}: plain sum off by {plain_error}");
+                assert!(plain_error > 1e-2, "{D}-D, jitter {jitter}: plain sum off by only {plain_error}");
             }
         }
     }

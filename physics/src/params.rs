@@ -80,6 +80,37 @@ pub struct Params {
     pub time_step: TimeStepPolicy,
 }
 
+#[cfg(test)]
+impl Params {
+    /// The unit tests' parameters: water at dx = 0.01 m, Wendland C2 at h/dx = 1.4, one
+    /// sweep, α = 0, lattice-normalised with the ghost surface, no shifting, the symmetric
+    /// gradient, Δt = 1 ms.
+    pub(crate) fn for_tests() -> Self {
+        Params {
+            dx: 0.01,
+            h_over_dx: 1.4,
+            kernel: KernelKind::WendlandC2,
+            rho0: 1000.0,
+            nu: 1e-6,
+            gravity: 9.81,
+            gravity_ramp: 0.0,
+            alpha: 0.0,
+            beta: 0.95,
+            sweeps: 1,
+            sweep_tolerance: None,
+            pressure: PressureModel::Eisph,
+            wall_pressure: WallPressure::Extrapolated,
+            wall_damping: 0.1,
+            allow_negative_pressure: false,
+            lattice_normalisation: true,
+            ghost_surface: true,
+            shifting: None,
+            gradient: PressureGradient::Symmetric,
+            time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
+        }
+    }
+}
+
 impl Params {
     pub fn h(&self) -> f64 {
         self.h_over_dx * self.dx

@@ -250,33 +250,11 @@ impl<const D: usize> ShiftSums<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kernel::KernelKind;
-    use crate::params::{Params, PressureModel, TimeStepPolicy};
-    use crate::stages::{Constants, WallPressure};
+    use crate::params::Params;
+    use crate::stages::Constants;
 
     fn constants_with(surface: f64) -> (Constants, ShiftConstants, f64) {
-        let p = Params {
-            dx: 0.01,
-            h_over_dx: 1.4,
-            kernel: KernelKind::WendlandC2,
-            rho0: 1000.0,
-            nu: 1e-6,
-            gravity: 9.81,
-            gravity_ramp: 0.0,
-            alpha: 0.0,
-            beta: 0.95,
-            sweeps: 1,
-            sweep_tolerance: None,
-            pressure: PressureModel::Eisph,
-            wall_pressure: WallPressure::Extrapolated,
-            wall_damping: 0.1,
-            allow_negative_pressure: false,
-            lattice_normalisation: true,
-            ghost_surface: true,
-            shifting: None,
-            gradient: Default::default(),
-            time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
-        };
+        let p = Params::for_tests();
         let c = p.constants(2);
         let s =
             ShiftConstants::new(&Shifting { coefficient: 2.0, max_over_dx: 0.2, surface }, &c.kernel, p.dx, 2, p.rho0);
