@@ -93,3 +93,14 @@ fn shipped_impact_cases_keep_their_fluid() {
         assert_contained(name, &count, &summary);
     }
 }
+
+/// `pressure.gradient = "corrected"` (not shipped: still water does not hold, README
+/// "Pressure gradient") on the shipped dam break to its end, on two in-process ranks: the
+/// corrected gradient reads the halo's pressures and the walls' extrapolated ones, and
+/// must hold the fluid as the symmetric form does.
+#[test]
+fn the_corrected_gradient_keeps_the_dam_break_fluid() {
+    let scene = case_with("dam_break_2d", &[("pressure.gradient", "\"corrected\"")]);
+    let (count, summary) = run_and_count("dam_break_2d_corrected", &scene, None, 2);
+    assert_contained("dam_break_2d, corrected gradient", &count, &summary);
+}
