@@ -19,7 +19,7 @@ use crate::output::{OutputError, SnapshotIndex, SnapshotWriter, write_atomic};
 use crate::plot::{Figure, Series, write_panels};
 use crate::scene::{Balance, OnFailure, Scene};
 use eisph_physics::particles::Codec;
-use eisph_physics::{Kind, Particles, Solver, StepStats, SweepPolicy};
+use eisph_physics::{Kind, Solver, StepStats, SweepPolicy};
 use eisph_ranks::Split;
 use eisph_runtime::trace::{Overlap, overlap, write_chrome_trace};
 use eisph_runtime::{Comm, Event};
@@ -367,7 +367,8 @@ impl Snapshots {
         run.solver.refresh_density();
         let (step, time) = (run.solver.steps(), run.solver.time());
         let (solver, comm) = run.parts();
-        let piece = w.write_piece(step, time, &self.attrs, &owned_by_id(solver).fields());
+        let order = owned_by_id(solver);
+        let piece = w.write_piece_in_order(step, time, &self.attrs, &solver.particles().fields(), &order);
         let len = piece.as_ref().map_or(u64::MAX, |p| p.len() as u64);
         let gathered = comm.gather(len.to_le_bytes().to_vec())?;
         let mine = piece?;
@@ -386,14 +387,13 @@ impl Snapshots {
     }
 }
 
-/// A copy of the rank's owned particles sorted by id, as a piece stores them.
-fn owned_by_id<const D: usize>(solver: &Solver<D>) -> Particles<D> {
+/// The rank's owned particles in id order, as a piece stores them: indices into the
+/// stored fields, so the writer gathers one field at a time (no copy of every field).
+fn owned_by_id<const D: usize>(solver: &Solver<D>) -> Vec<u32> {
     let ps = solver.particles();
     let mut order: Vec<u32> = (0..solver.sub.n_owned() as u32).collect();
     order.sort_unstable_by_key(|&i| ps.id[i as usize]);
-    let mut sorted = Particles::default();
-    ps.gather_into(&order, &mut sorted);
-    sorted
+    order
 }
 
 impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for Snapshots {

@@ -70,6 +70,8 @@ pub enum OutputError {
     FieldDimension { name: String, components: usize, dim: usize },
     #[error("field `{name}` has {values} values, which does not fit {len} particles")]
     FieldLength { name: String, values: usize, len: usize },
+    #[error("particle {index} is asked for in a snapshot of fields that hold {len}")]
+    Order { index: usize, len: usize },
     #[error("{0} particles are more than one snapshot file can index")]
     TooManyParticles(usize),
     #[error("`{0}` is not a usable output name (letters, digits, `_`, `-`, `.` only)")]

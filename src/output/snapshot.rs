@@ -134,11 +134,46 @@ impl SnapshotWriter {
         attrs: &[(&str, f64)],
         fields: &[(&str, FieldRef)],
     ) -> Result<Piece, OutputError> {
+        self.write_piece_of(step, time, attrs, fields, None)
+    }
+
+    /// [`Self::write_piece`] of the particles `order[0]`, `order[1]`, … of `fields`
+    /// (indices into the fields, e.g. a rank's owned particles in id order, while the
+    /// fields also hold its halo). Each field is gathered on its own as it is staged, so
+    /// the write holds one field's copy beside the file's, not a copy of every field.
+    pub fn write_piece_in_order(
+        &mut self,
+        step: u64,
+        time: f64,
+        attrs: &[(&str, f64)],
+        fields: &[(&str, FieldRef)],
+        order: &[u32],
+    ) -> Result<Piece, OutputError> {
+        self.write_piece_of(step, time, attrs, fields, Some(order))
+    }
+
+    fn write_piece_of(
+        &mut self,
+        step: u64,
+        time: f64,
+        attrs: &[(&str, f64)],
+        fields: &[(&str, FieldRef)],
+        order: Option<&[u32]>,
+    ) -> Result<Piece, OutputError> {
         if !time.is_finite() {
             return Err(OutputError::Time(time));
         }
         check_attrs(attrs)?;
-        let (len, datasets) = self.layout(fields)?;
+        let (stored, datasets) = self.layout(fields)?;
+        let len = match order {
+            Some(order) => {
+                if let Some(&k) = order.iter().find(|&&k| k as usize >= stored) {
+                    return Err(OutputError::Order { index: k as usize, len: stored });
+                }
+                order.len()
+            }
+            None => stored,
+        };
         let vertices = u32::try_from(len).map_err(|_| OutputError::TooManyParticles(len))?;
         let path = self.piece_path(step, self.rank);
         if len == 0 {
@@ -150,7 +185,7 @@ impl SnapshotWriter {
             let folder = self.step_dir(step);
             std::fs::create_dir_all(&folder).map_err(|source| OutputError::Io { path: folder, source })?;
             let whose = [("rank", self.rank as u64), ("ranks", self.ranks as u64)];
-            let builder = encode(step, time, &whose, attrs, fields, len, vertices);
+            let builder = encode(step, time, &whose, attrs, fields, order, vertices);
             write_atomic_with(&path, |w| builder.finish_to(w).map_err(hdf5_io_error))?;
         }
         Ok(Piece { step, time, len, datasets })
@@ -272,15 +307,16 @@ fn components(field: &FieldRef) -> Option<usize> {
     }
 }
 
-/// Stages the piece's root attributes, one dataset per field and the XDMF connectivity
-/// `0..vertices` (= `len`); `fields` are checked already.
+/// Stages the piece's root attributes, one dataset per field (of the particles in `order`
+/// when given, gathered a field at a time) and the XDMF connectivity `0..vertices` (the
+/// piece's length); `fields` and `order` are checked already.
 fn encode(
     step: u64,
     time: f64,
     whose: &[(&str, u64)],
     attrs: &[(&str, f64)],
     fields: &[(&str, FieldRef)],
-    len: usize,
+    order: Option<&[u32]>,
     vertices: u32,
 ) -> FileBuilder {
     let mut b = FileBuilder::new();
@@ -296,16 +332,16 @@ fn encode(
         let d = b.create_dataset(name);
         match field {
             FieldRef::F64(v) => {
-                d.with_f64_data(v);
+                d.with_f64_data(&picked(v, 1, order));
             }
             FieldRef::Vector { data, dim } => {
-                d.with_f64_data(data).with_shape(&[len as u64, *dim as u64]);
+                d.with_f64_data(&picked(data, *dim, order)).with_shape(&[u64::from(vertices), *dim as u64]);
             }
             FieldRef::U64(v) => {
-                d.with_u64_data(v);
+                d.with_u64_data(&picked(v, 1, order));
             }
             FieldRef::Kind(v) => {
-                let codes: Vec<u8> = v.iter().map(|k| *k as u8).collect();
+                let codes: Vec<u8> = picked(v, 1, order).iter().map(|k| *k as u8).collect();
                 d.with_u8_data(&codes).set_attr("values", AttrValue::AsciiString(kind_legend()));
             }
         }
@@ -315,6 +351,21 @@ fn encode(
     g.create_dataset(VERTICES.1).with_u32_data(&connectivity);
     b.add_group(g.finish());
     b
+}
+
+/// The values of the particles in `order` (`components` per particle), or all of them
+/// borrowed when there is no order.
+fn picked<'a, T: Copy>(values: &'a [T], components: usize, order: Option<&[u32]>) -> std::borrow::Cow<'a, [T]> {
+    match order {
+        None => std::borrow::Cow::Borrowed(values),
+        Some(order) => std::borrow::Cow::Owned(
+            order
+                .iter()
+                .flat_map(|&k| &values[k as usize * components..(k as usize + 1) * components])
+                .copied()
+                .collect(),
+        ),
+    }
 }
 
 /// `"0=fluid 1=wall 2=dummy 3=inlet"`, stored beside the kind codes.
@@ -530,6 +581,36 @@ mod tests {
         let x = std::fs::read_to_string(again.index_path()).unwrap();
         assert!(x.contains("run_000000/rank-00000.h5") && !x.contains("run_000005"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_piece_in_order_is_the_file_of_the_gathered_fields() {
+        for dim in [2, 3] {
+            let (dir_a, dir_b) = (scratch_dir(&format!("order-a-{dim}")), scratch_dir(&format!("order-b-{dim}")));
+            let stored = Fields::new(7, dim);
+            let order = [5u32, 0, 3, 6];
+            let mut picked = Fields::new(order.len(), dim);
+            for (k, &i) in order.iter().enumerate() {
+                let i = i as usize;
+                (picked.id[k], picked.kind[k], picked.p[k]) = (stored.id[i], stored.kind[i], stored.p[i]);
+                picked.pos[k * dim..(k + 1) * dim].copy_from_slice(&stored.pos[i * dim..(i + 1) * dim]);
+                picked.vel[k * dim..(k + 1) * dim].copy_from_slice(&stored.vel[i * dim..(i + 1) * dim]);
+            }
+            let mut a = SnapshotWriter::new(&dir_a, "run", dim).unwrap();
+            let piece = a.write_piece_in_order(3, 0.25, &[("dx", 0.01)], &stored.refs(), &order).unwrap();
+            assert_eq!(piece.len(), order.len());
+            let mut b = SnapshotWriter::new(&dir_b, "run", dim).unwrap();
+            b.write_piece(3, 0.25, &[("dx", 0.01)], &picked.refs()).unwrap();
+            let bytes = |w: &SnapshotWriter| std::fs::read(w.piece_path(3, 0)).unwrap();
+            assert_eq!(bytes(&a), bytes(&b));
+
+            let err = a.write_piece_in_order(4, 0.5, &[], &stored.refs(), &[1, 7]).unwrap_err();
+            assert!(matches!(err, OutputError::Order { index: 7, len: 7 }), "{err}");
+            assert!(!a.piece_path(4, 0).exists());
+            for dir in [dir_a, dir_b] {
+                std::fs::remove_dir_all(&dir).unwrap();
+            }
+        }
     }
 
     #[test]
