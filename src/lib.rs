@@ -7,6 +7,7 @@ pub mod accounting;
 pub mod balance;
 pub mod check;
 pub mod checkpoint;
+pub mod compression;
 pub mod containment;
 pub mod driver;
 pub mod faults;

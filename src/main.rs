@@ -475,6 +475,18 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
                     s.max_per_step
                 );
             }
+            let c = &summary.compression;
+            if c.samples > 0 {
+                say!(
+                    "fluid interior mean ⟨ρ⟩/ρ0: {:.4} at the start, {:.4} at the end (largest {:.4} at t = {:.3} s, smallest {:.4} at t = {:.3} s)",
+                    c.start,
+                    c.end,
+                    c.largest,
+                    c.largest_at_s,
+                    c.smallest,
+                    c.smallest_at_s
+                );
+            }
             if let Some(o) = summary.parallel.overlap {
                 say!("message wait hidden behind interior tasks: {:.0} %", 100.0 * o.hidden_share());
             }

@@ -10,6 +10,7 @@
 
 use crate::accounting::{self, RankAccount};
 use crate::balance::{self, BalanceReport, Balancer, Window};
+use crate::compression::{Compression, CompressionCheck};
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{
     Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, decode_state, encode_state, on_ranks,
@@ -154,6 +155,8 @@ pub struct Summary {
     pub final_gauges: Vec<(String, f64)>,
     /// Fluid through walls and outside the domain, checked after every step.
     pub containment: Containment,
+    /// The mean ⟨ρ⟩/ρ0 of the fluid's interior over the run ([`crate::compression`]).
+    pub compression: Compression,
     /// Wall and dummy particles: made up front or lazily, how many, how many idle.
     pub walls: WallsReport,
     /// Open boundaries (scenes with `[[inflow]]` or `[[outflow]]`).
@@ -744,6 +747,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let counts = run.counts;
     let mut progress = Progress::new(root && opts.progress, end, counts.total);
     let mut check = ContainmentCheck::new(scene, progress.bar.clone());
+    let mut compression = CompressionCheck::new(scene, Some(progress.bar.clone()));
     let mut snapshots = Snapshots::new(scene, &opts.out, (run.rank(), size), &run.solver)?;
     let mut gauges = GaugeSampler::new(scene, Gauges::new(scene, &run.domain), &opts.out);
     let mut wall_log = WallLog::default();
@@ -751,7 +755,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     let started = Instant::now();
     run.advance_until(
         Stop { end_time: end, max_steps: opts.max_steps },
-        &mut [&mut faults, &mut check, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
+        &mut [&mut faults, &mut check, &mut compression, &mut snapshots, &mut gauges, &mut wall_log, &mut progress],
     )?;
     let wall = run.wall_before + started.elapsed().as_secs_f64();
 
@@ -846,6 +850,7 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         eisph_sweeps: SweepsReport::of(solver),
         final_gauges: gauges.latest(),
         containment: containment.unwrap_or_default(),
+        compression: compression.record,
         walls,
         inflow: (!run.solver.inflow().is_empty()).then(|| {
             let cell = solver.params().dx.powi(D as i32);
@@ -878,17 +883,17 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
 
 /// Multiples of an interval, each due once at the first time at or past it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-struct Schedule {
+pub(crate) struct Schedule {
     interval: f64,
     next: f64,
 }
 
 impl Schedule {
-    fn new(interval: f64) -> Self {
+    pub(crate) fn new(interval: f64) -> Self {
         Self { interval, next: interval }
     }
 
-    fn due(&mut self, t: f64) -> bool {
+    pub(crate) fn due(&mut self, t: f64) -> bool {
         let eps = 1e-9 * self.interval;
         if t < self.next - eps {
             return false;

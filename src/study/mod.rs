@@ -47,6 +47,7 @@
 mod pressure;
 mod report;
 
+use crate::compression::CompressionCheck;
 use crate::driver::{Control, KnockOn, Observer, RankJob, Run, RunConfig, RunError, Stop, gather_particles, on_ranks};
 use crate::gauges::Gauges;
 use crate::reference;
@@ -325,6 +326,9 @@ pub struct Outcome {
     /// EISPH: Jacobi sweeps per step (1 with one fixed sweep; the deterministic cost of
     /// `sweeps`/`sweep_tolerance`, where wall time is noisy).
     pub sweeps_per_step: f64,
+    /// The largest |mean ⟨ρ⟩/ρ0 − 1| of the fluid's interior over the run
+    /// ([`crate::compression`]): what a step too long for its sweeps costs in volume.
+    pub compression: f64,
     /// Empty when the variant ran to its end.
     pub failure: String,
 }
@@ -522,10 +526,11 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
     let mut gauges = GaugeSampler::in_memory(&sampled, Gauges::new(&sampled, &run.domain));
     let started = Instant::now();
     let stop = Stop { end_time: end, max_steps: None };
+    let mut compression = CompressionCheck::new(scene, None);
     let result = match v.measure {
-        Measure::Front => run.advance_until(stop, &mut [&mut front]),
-        Measure::Pressure(_) => run.advance_until(stop, &mut [&mut gauges]),
-        Measure::Hydrostatic => run.advance_until(stop, &mut []),
+        Measure::Front => run.advance_until(stop, &mut [&mut front, &mut compression]),
+        Measure::Pressure(_) => run.advance_until(stop, &mut [&mut gauges, &mut compression]),
+        Measure::Hydrostatic => run.advance_until(stop, &mut [&mut compression]),
     };
     let wall_s = started.elapsed().as_secs_f64();
     let failure = match result {
@@ -598,6 +603,7 @@ fn run_variant<C: Comm + ?Sized, const D: usize>(
         pressure: pressure_figures,
         isph_iterations_per_step: solver.solve_iterations() as f64 / steps_f,
         sweeps_per_step: solver.sweep_count().total as f64 / steps_f,
+        compression: compression.record.worst(),
         failure,
     }))
 }

@@ -21,7 +21,7 @@ pub(super) fn write_csv(
     }
     s.push_str(
         "solver,dx_m,particles,fluid,ranks,steps,mean_dt_s,wall_s,us_per_particle_step,bytes_per_particle,metric,error,\
-         secondary,lead,isph_iterations_per_step,sweeps_per_step,",
+         secondary,lead,isph_iterations_per_step,sweeps_per_step,compression,",
     );
     s.push_str(&pressure::header(gauges));
     s.push_str("failure\n");
@@ -32,7 +32,7 @@ pub(super) fn write_csv(
         let figures: Vec<_> = o.pressure.iter().map(|(_, f)| *f).collect();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},{:.3},{}\"{}\"",
+            "{},{},{},{},{},{},{:.6e},{:.3},{:.4},{:.0},{},{:.6e},{:.6e},{:.4},{:.2},{:.3},{:.5},{}\"{}\"",
             o.solver,
             o.dx,
             o.particles,
@@ -49,6 +49,7 @@ pub(super) fn write_csv(
             o.lead,
             o.isph_iterations_per_step,
             o.sweeps_per_step,
+            o.compression,
             pressure::cells(&figures),
             o.failure.replace('"', "'")
         );
