@@ -15,8 +15,8 @@
 //! Each rank adds its particles' ⟨ρ⟩/ρ0 rounded to 2⁻²⁰ as integers held exactly in
 //! f64, so the sum, and the figure, is the same in any order: on any decomposition.
 
+use crate::driver::Schedule;
 use crate::driver::{Control, Observer, Run, RunError, decode_state, encode_state};
-use crate::run::Schedule;
 use crate::scene::Scene;
 use eisph_physics::{Kind, StepStats};
 use eisph_runtime::{Comm, CommError};

@@ -895,3 +895,27 @@ pub fn on_ranks<J: RankJob>(ranks: Option<usize>, job: &J) -> Result<Option<J::O
         None => Ok(output),
     }
 }
+
+/// Multiples of an interval, each due once at the first time at or past it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub(crate) struct Schedule {
+    interval: f64,
+    next: f64,
+}
+
+impl Schedule {
+    pub(crate) fn new(interval: f64) -> Self {
+        Self { interval, next: interval }
+    }
+
+    pub(crate) fn due(&mut self, t: f64) -> bool {
+        let eps = 1e-9 * self.interval;
+        if t < self.next - eps {
+            return false;
+        }
+        while self.next <= t + eps {
+            self.next += self.interval;
+        }
+        true
+    }
+}

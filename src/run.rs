@@ -13,7 +13,7 @@ use crate::balance::{self, BalanceReport, Balancer, Window};
 use crate::compression::{Compression, CompressionCheck};
 use crate::containment::{Containment, Tracker, combine_surveys};
 use crate::driver::{
-    Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Stop, decode_state, encode_state, on_ranks,
+    Control, Counts, Observer, RankJob, Run, RunConfig, RunError, Schedule, Stop, decode_state, encode_state, on_ranks,
 };
 use crate::gauges::{GaugeState, Gauges, LocalPart};
 use crate::output::{OutputError, SnapshotIndex, SnapshotWriter, write_atomic};
@@ -879,30 +879,6 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
     };
     write_summary(&opts.out, &summary)?;
     Ok(Some(summary))
-}
-
-/// Multiples of an interval, each due once at the first time at or past it.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub(crate) struct Schedule {
-    interval: f64,
-    next: f64,
-}
-
-impl Schedule {
-    pub(crate) fn new(interval: f64) -> Self {
-        Self { interval, next: interval }
-    }
-
-    pub(crate) fn due(&mut self, t: f64) -> bool {
-        let eps = 1e-9 * self.interval;
-        if t < self.next - eps {
-            return false;
-        }
-        while self.next <= t + eps {
-            self.next += self.interval;
-        }
-        true
-    }
 }
 
 fn write_summary(out: &Path, s: &Summary) -> Result<(), OutputError> {
