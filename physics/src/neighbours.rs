@@ -319,19 +319,24 @@ impl BlockNeighbours {
                     hi[a] = hi[a].max(x[a]);
                 }
             }
+            // every particle of a cell is written and the count moves on for those in
+            // reach: no branch on the distance, which about half the particles pass
             let candidates = &mut self.candidates;
             grid.for_each_adjacent(grid.coords(cell as usize), |c| {
-                for j in table.range(c) {
+                let range = table.range(c);
+                let mut kept = candidates.len();
+                candidates.resize(kept + range.len(), 0);
+                for j in range {
                     let x = pos[j];
                     let mut d2 = 0.0;
                     for a in 0..D {
                         let d = (lo[a] - x[a]).max(x[a] - hi[a]).max(0.0);
                         d2 += d * d;
                     }
-                    if d2 < support2 {
-                        candidates.push(j as u32);
-                    }
+                    candidates[kept] = j as u32;
+                    kept += usize::from(d2 < support2);
                 }
+                candidates.truncate(kept);
             });
             let run = &self.candidates[start..];
             let n = run.len();
@@ -375,6 +380,27 @@ fn within<const D: usize>(
     if n == 0 {
         return;
     }
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        let _ = r2;
+        within_avx2(x, me, (candidates, at), support2, masks);
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    within_portable(x, me, (candidates, at), support2, r2, masks);
+}
+
+/// [`within`] in plain Rust: the squared distances into `r2`, then packed into words.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+#[inline]
+fn within_portable<const D: usize>(
+    x: Vector<D>,
+    me: u32,
+    (candidates, at): (&[u32], &[f64]),
+    support2: f64,
+    r2: &mut [f64],
+    masks: &mut Vec<u64>,
+) {
+    let n = candidates.len();
     for (a, column) in at.chunks_exact(n).enumerate() {
         let xa = x[a];
         if a == 0 {
@@ -396,6 +422,68 @@ fn within<const D: usize>(
             word |= u64::from((r < support2) & (j != me)) << b;
         }
         masks.push(word);
+    }
+}
+
+/// [`within`] four candidates at a time with AVX2: each group's squared distances stay in
+/// a register (the same subtractions, products and sums, axis by axis, as
+/// [`within_portable`], so the same bits) and the comparison's sign bits are the mask's
+/// four bits (`movemask`), where the portable loop shifts and ors a bit per candidate;
+/// `me` is cleared by comparing the four candidate indices. Tests:
+/// `within_avx2_is_the_portable_mask`.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline]
+fn within_avx2<const D: usize>(
+    x: Vector<D>,
+    me: u32,
+    (candidates, at): (&[u32], &[f64]),
+    support2: f64,
+    masks: &mut Vec<u64>,
+) {
+    use std::arch::x86_64::{
+        __m128i, _CMP_LT_OQ, _mm_castsi128_ps, _mm_cmpeq_epi32, _mm_loadu_si128, _mm_movemask_ps, _mm_set1_epi32,
+        _mm256_add_pd, _mm256_cmp_pd, _mm256_loadu_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_set1_pd,
+        _mm256_sub_pd,
+    };
+    let n = candidates.len();
+    let groups = n / 4;
+    // SAFETY: AVX2 is enabled at compile time (the cfg above); every load reads four
+    // elements at 4 g < 4 groups ≤ n of a column of n values or of `candidates`.
+    unsafe {
+        let s2 = _mm256_set1_pd(support2);
+        let mine = _mm_set1_epi32(me as i32);
+        let xs: [_; D] = std::array::from_fn(|a| _mm256_set1_pd(x[a]));
+        let mut word = 0u64;
+        for g in 0..groups {
+            let c = 4 * g;
+            let mut r = {
+                let d = _mm256_sub_pd(xs[0], _mm256_loadu_pd(at.as_ptr().add(c)));
+                _mm256_mul_pd(d, d)
+            };
+            for (a, xa) in xs.iter().enumerate().skip(1) {
+                let d = _mm256_sub_pd(*xa, _mm256_loadu_pd(at.as_ptr().add(a * n + c)));
+                r = _mm256_add_pd(r, _mm256_mul_pd(d, d));
+            }
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r, s2)) as u64;
+            let ids = _mm_loadu_si128(candidates.as_ptr().add(c).cast::<__m128i>());
+            let me_here = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(ids, mine))) as u64;
+            word |= (near & !me_here) << (c % 64);
+            if c % 64 == 60 {
+                masks.push(word);
+                word = 0;
+            }
+        }
+        for c in 4 * groups..n {
+            let mut r = 0.0;
+            for a in 0..D {
+                let d = x[a] - at[a * n + c];
+                r = if a == 0 { d * d } else { r + d * d };
+            }
+            word |= u64::from((r < support2) & (candidates[c] != me)) << (c % 64);
+        }
+        if n % 64 != 0 {
+            masks.push(word);
+        }
     }
 }
 
@@ -585,6 +673,52 @@ mod tests {
         let x = Vector([0.33, 0.27]);
         assert_eq!(a.global_coords(x), b.global_coords(x));
         assert_eq!(b.lo(), [2, 0]);
+    }
+
+    /// The AVX2 mask is the portable one bit for bit: for candidate counts that end inside
+    /// a group of four and a word, candidates on the support's edge, and the particle itself
+    /// among its candidates.
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[test]
+    fn within_avx2_is_the_portable_mask() {
+        fn check<const D: usize>(seed: u64) {
+            let mut state = seed;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let support2 = 0.09;
+            for n in [1usize, 3, 4, 5, 63, 64, 65, 67, 128, 241] {
+                let x = Vector::<D>(std::array::from_fn(|_| next()));
+                let mut at = vec![0.0; D * n];
+                for c in 0..n {
+                    for a in 0..D {
+                        at[a * n + c] = x[a] + 0.6 * (next() - 0.5);
+                    }
+                }
+                // one candidate exactly on the edge of the support, one at the particle
+                at[n / 2] = x[0] + 0.3;
+                for a in 1..D {
+                    at[a * n + n / 2] = x[a];
+                }
+                let candidates: Vec<u32> = (0..n as u32).map(|c| 7 + 2 * c).collect();
+                let me = candidates[n / 3];
+                for a in 0..D {
+                    at[a * n + n / 3] = x[a];
+                }
+                let (mut portable, mut avx2) = (Vec::new(), Vec::new());
+                within_portable(x, me, (&candidates, &at), support2, &mut vec![0.0; n], &mut portable);
+                within_avx2(x, me, (&candidates, &at), support2, &mut avx2);
+                assert_eq!(avx2, portable, "{D}-D, {n} candidates");
+                assert_eq!(portable.len(), n.div_ceil(64));
+                let me_bit = portable[n / 3 / 64] >> (n / 3 % 64) & 1;
+                assert_eq!(me_bit, 0, "the particle is not its own neighbour");
+            }
+        }
+        check::<2>(0x1234_5678_9abc_def1);
+        check::<3>(0x0fed_cba9_8765_4321);
     }
 
     /// The eight-at-a-time selection gives what a loop over the set bits gives, for masks
