@@ -37,12 +37,18 @@
 //! open on their own in h5py (`h5py.File(path)["pos"][:]`) or h5dump;
 //! `benches/snapshots.py` lists a run's steps and reads a step's pieces merged by id.
 //!
+//! The pieces are written by our own streaming HDF5 writer (`h5write.rs`): the file's
+//! layout is fixed from the fields' shapes first, then each field is gathered into id
+//! order a bounded chunk at a time as it is written, so writing a piece holds no copy of
+//! the particle data (`hdf5_pure` reads the pieces back in the tests).
+//!
 //! Every file is replaced atomically ([`write_atomic`]): written to `NAME.tmp` in the same
 //! directory, synced, then renamed over `NAME`, so a crash or a full disk never leaves a
 //! half-written piece or index in place of a good one; the index lists a step only after
 //! every rank's piece of it is in place.
 
 mod atomic;
+mod h5write;
 mod snapshot;
 mod xdmf;
 

@@ -3,9 +3,9 @@
 
 use super::OutputError;
 use super::atomic::{write_atomic, write_atomic_with};
+use super::h5write::{Attr, Chunk, Element, FileSpec, ROOT};
 use super::xdmf::{self, DatasetDesc, Number, PieceDesc, SnapshotDesc, VERTICES};
 use eisph_physics::particles::{FieldRef, Kind};
-use hdf5_pure::{AttrValue, FileBuilder};
 use std::io;
 use std::path::{Path, PathBuf};
 
@@ -139,8 +139,8 @@ impl SnapshotWriter {
 
     /// [`Self::write_piece`] of the particles `order[0]`, `order[1]`, … of `fields`
     /// (indices into the fields, e.g. a rank's owned particles in id order, while the
-    /// fields also hold its halo). Each field is gathered on its own as it is staged, so
-    /// the write holds one field's copy beside the file's, not a copy of every field.
+    /// fields also hold its halo). The file is streamed, each field gathered a bounded
+    /// chunk at a time as it is written, so the write holds no copy of any field.
     pub fn write_piece_in_order(
         &mut self,
         step: u64,
@@ -174,7 +174,10 @@ impl SnapshotWriter {
             }
             None => stored,
         };
-        let vertices = u32::try_from(len).map_err(|_| OutputError::TooManyParticles(len))?;
+        // the connectivity `xdmf/vertices` is u32
+        if u32::try_from(len).is_err() {
+            return Err(OutputError::TooManyParticles(len));
+        }
         let path = self.piece_path(step, self.rank);
         if len == 0 {
             match std::fs::remove_file(&path) {
@@ -182,11 +185,15 @@ impl SnapshotWriter {
                 _ => {}
             }
         } else {
+            let whose = [("rank", self.rank as u64), ("ranks", self.ranks as u64)];
+            let layout = spec(step, time, &whose, attrs, fields, len)
+                .layout()
+                .map_err(|source| OutputError::Io { path: path.clone(), source })?;
             let folder = self.step_dir(step);
             std::fs::create_dir_all(&folder).map_err(|source| OutputError::Io { path: folder, source })?;
-            let whose = [("rank", self.rank as u64), ("ranks", self.ranks as u64)];
-            let builder = encode(step, time, &whose, attrs, fields, order, vertices);
-            write_atomic_with(&path, |w| builder.finish_to(w).map_err(hdf5_io_error))?;
+            write_atomic_with(&path, |w| {
+                layout.write(w, |dataset, first, chunk| gather(fields, order, dataset, first, chunk))
+            })?;
         }
         Ok(Piece { step, time, len, datasets })
     }
@@ -307,77 +314,79 @@ fn components(field: &FieldRef) -> Option<usize> {
     }
 }
 
-/// Stages the piece's root attributes, one dataset per field (of the particles in `order`
-/// when given, gathered a field at a time) and the XDMF connectivity `0..vertices` (the
-/// piece's length); `fields` and `order` are checked already.
-fn encode(
+/// The piece's file: root attributes, one dataset per field of `len` particles (dataset
+/// number `i` is field `i`) and the XDMF connectivity `0..len` (dataset `fields.len()`);
+/// `fields` are checked already.
+fn spec(
     step: u64,
     time: f64,
     whose: &[(&str, u64)],
     attrs: &[(&str, f64)],
     fields: &[(&str, FieldRef)],
-    order: Option<&[u32]>,
-    vertices: u32,
-) -> FileBuilder {
-    let mut b = FileBuilder::new();
-    b.set_attr("time", AttrValue::F64(time));
-    b.set_attr("step", AttrValue::U64(step));
+    len: usize,
+) -> FileSpec {
+    let n = len as u64;
+    let mut f = FileSpec::new();
+    f.group_attr(ROOT, "time", Attr::F64(time));
+    f.group_attr(ROOT, "step", Attr::U64(step));
     for (name, value) in whose {
-        b.set_attr(name, AttrValue::U64(*value));
+        f.group_attr(ROOT, name, Attr::U64(*value));
     }
     for (name, value) in attrs {
-        b.set_attr(name, AttrValue::F64(*value));
+        f.group_attr(ROOT, name, Attr::F64(*value));
     }
     for (name, field) in fields {
-        let d = b.create_dataset(name);
         match field {
-            FieldRef::F64(v) => {
-                d.with_f64_data(&picked(v, 1, order));
+            FieldRef::F64(_) => f.dataset(ROOT, name, Element::F64, &[n]),
+            FieldRef::Vector { dim, .. } => f.dataset(ROOT, name, Element::F64, &[n, *dim as u64]),
+            FieldRef::U64(_) => f.dataset(ROOT, name, Element::U64, &[n]),
+            FieldRef::Kind(_) => {
+                let d = f.dataset(ROOT, name, Element::U8, &[n]);
+                f.dataset_attr(d, "values", Attr::Ascii(kind_legend()));
+                d
             }
-            FieldRef::Vector { data, dim } => {
-                d.with_f64_data(&picked(data, *dim, order)).with_shape(&[u64::from(vertices), *dim as u64]);
-            }
-            FieldRef::U64(v) => {
-                d.with_u64_data(&picked(v, 1, order));
-            }
-            FieldRef::Kind(v) => {
-                let codes: Vec<u8> = picked(v, 1, order).iter().map(|k| *k as u8).collect();
-                d.with_u8_data(&codes).set_attr("values", AttrValue::AsciiString(kind_legend()));
-            }
-        }
+        };
     }
-    let mut g = b.create_group(VERTICES.0);
-    let connectivity: Vec<u32> = (0..vertices).collect();
-    g.create_dataset(VERTICES.1).with_u32_data(&connectivity);
-    b.add_group(g.finish());
-    b
+    let g = f.group(ROOT, VERTICES.0);
+    f.dataset(g, VERTICES.1, Element::U32, &[n]);
+    f
 }
 
-/// The values of the particles in `order` (`components` per particle), or all of them
-/// borrowed when there is no order.
-fn picked<'a, T: Copy>(values: &'a [T], components: usize, order: Option<&[u32]>) -> std::borrow::Cow<'a, [T]> {
-    match order {
-        None => std::borrow::Cow::Borrowed(values),
-        Some(order) => std::borrow::Cow::Owned(
-            order
-                .iter()
-                .flat_map(|&k| &values[k as usize * components..(k as usize + 1) * components])
-                .copied()
-                .collect(),
-        ),
+/// Fills `chunk` with rows `first..` of dataset number `dataset` of [`spec`]: the values
+/// of the particles `order[first..]` (or `first..` without an order) of field `dataset`,
+/// or the connectivity.
+fn gather(fields: &[(&str, FieldRef)], order: Option<&[u32]>, dataset: usize, first: usize, chunk: Chunk<'_>) {
+    match (fields.get(dataset).map(|f| &f.1), chunk) {
+        (Some(FieldRef::F64(v)), Chunk::F64(out)) => rows(v, 1, order, first, out, |x| x),
+        (Some(FieldRef::Vector { data, dim }), Chunk::F64(out)) => rows(data, *dim, order, first, out, |x| x),
+        (Some(FieldRef::U64(v)), Chunk::U64(out)) => rows(v, 1, order, first, out, |x| x),
+        (Some(FieldRef::Kind(v)), Chunk::U8(out)) => rows(v, 1, order, first, out, |k| k as u8),
+        (None, Chunk::U32(out)) => out.iter_mut().zip(first as u32..).for_each(|(o, i)| *o = i),
+        _ => unreachable!("dataset {dataset} is asked for in another type than its field's"),
+    }
+}
+
+/// Fills `out` with rows `first..` of `values` (`components` a row), converted by `to`:
+/// the rows `order[first..]` when there is an order.
+fn rows<T: Copy, U>(
+    values: &[T],
+    components: usize,
+    order: Option<&[u32]>,
+    first: usize,
+    out: &mut [U],
+    to: impl Fn(T) -> U,
+) {
+    for (j, row) in out.chunks_exact_mut(components).enumerate() {
+        let k = order.map_or(first + j, |order| order[first + j] as usize);
+        for (o, v) in row.iter_mut().zip(&values[k * components..(k + 1) * components]) {
+            *o = to(*v);
+        }
     }
 }
 
 /// `"0=fluid 1=wall 2=dummy 3=inlet"`, stored beside the kind codes.
 fn kind_legend() -> String {
     Kind::ALL.iter().map(|k| format!("{}={}", *k as u8, k.name())).collect::<Vec<_>>().join(" ")
-}
-
-fn hdf5_io_error(e: hdf5_pure::Error) -> io::Error {
-    match e {
-        hdf5_pure::Error::Io(e) => e,
-        other => io::Error::other(other),
-    }
 }
 
 /// Names become file names, HDF5 dataset names and XML attribute values: keep them plain.
@@ -402,7 +411,7 @@ fn check_attrs(attrs: &[(&str, f64)]) -> Result<(), OutputError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hdf5_pure::{DType, File};
+    use hdf5_pure::{AttrValue, DType, File};
 
     fn scratch_dir(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("eisph-snapshot-{}-{name}", std::process::id()));
