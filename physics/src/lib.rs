@@ -17,6 +17,7 @@ pub mod inflow;
 pub mod isph;
 pub mod kernel;
 pub mod lattice;
+pub(crate) mod masks;
 pub mod neighbours;
 pub mod outputs;
 pub(crate) mod pairs;
