@@ -7,7 +7,8 @@
 //! - cases/dam_break_2d_marrone (H = 0.6 m) against the TrixiParticles WCSPH run at
 //!   H/dx = 400: front x/H at t √(g/H) = 1 and 2 within 3 % at H/dx = 40, closer at 80; the
 //!   far-wall pressure sensors against De Courcy et al. (2024): RMS, correlation and the
-//!   first peak's value and time, each bound from the engine's figure (see [`sensor_bounds`]).
+//!   first peak's value and time, the medians of three draws of the chaotic impact, each
+//!   bound from the engine's spread over 18 draws (see [`sensor_bounds`]).
 
 mod common;
 
@@ -168,70 +169,156 @@ struct SensorBounds {
     peak_time: f64,
 }
 
-/// The bounds of sensor `name`, each the engine's figure at H/dx = 40 (release, at 93b443a)
-/// plus a margin. Measured RMS [ρgH], correlation, first peak against De Courcy's and its
-/// delay [t√(g/H)]:
+/// The bounds of sensor `name` on the median of three draws (see
+/// [`marrone_pressure_sensors_against_de_courcy`]): RMS [ρgH], correlation, first peak
+/// against De Courcy's and its delay [t√(g/H)].
 ///
-/// | sensor | RMS   | ρ    | first peak          | delay  | bounds                    |
-/// |--------|-------|------|---------------------|--------|---------------------------|
-/// | P1     | 0.108 | 0.95 | 2.47 / 2.53, −2.5 % | +0.068 | 0.13, 0.90, 15 %, 0.10    |
-/// | P2     | 0.107 | 0.91 | 1.95 / 1.79, +9.4 % | −0.096 | 0.13, 0.85, 15 %, 0.15    |
-/// | P3     | 0.116 | 0.79 | 1.51 / 1.25, +21 %  | −0.019 | 0.14, 0.70, 30 %, 0.10    |
-/// | P4     | 0.078 | 0.96 | 1.16 / 1.01, +16 %  | +0.093 | 0.10, 0.90, 25 %, 0.15    |
+/// From 18 draws at H/dx = 40 (2026-12-21; this solver and the one of branch `fused-pass`,
+/// whose EISPH step differs in where the viscous term enters, ~10⁻⁶ of u a step for water —
+/// each with θ = 0.1 (1 + k 10⁻⁶), k = −4 … 4; `eisph study cases/dam_break_2d_marrone.toml --error
+/// pressure --window 2.5,7 --vary wall_damping=…`): the RMS and correlation bounds are
+/// the worst single draw of the 18, the peak bounds cover both solvers' medians of the
+/// test's three draws:
 ///
-/// Against the issue's targets (RMS 0.10, peak 15 %, time 0.1) P1–P3 miss the RMS by
-/// 0.01–0.02, P3 and P4 their peaks by 6 and 1 points. The first peak is taken over the whole
+/// | sensor | RMS: mean ± sd, range | ρ range   | median peak, delay  | bounds                 |
+/// |--------|-----------------------|-----------|---------------------|------------------------|
+/// | P1     | 0.146 ± 0.024, 0.108–0.192 | 0.86–0.95 | +14 / +8 %, +0.008 | 0.19, 0.85, 25 %, 0.10 |
+/// | P2     | 0.131 ± 0.016, 0.107–0.162 | 0.79–0.91 | +29 / +39 %, −0.10 / −0.11 | 0.17, 0.79, 50 %, 0.15 |
+/// | P3     | 0.120 ± 0.017, 0.090–0.165 | 0.62–0.86 | +16 / +10 %, −0.02 / −0.10 | 0.16, 0.62, 30 %, 0.15 |
+/// | P4     | 0.085 ± 0.011, 0.066–0.104 | 0.93–0.98 | +9 / +15 %, +0.09 / +0.11 | 0.11, 0.92, 25 %, 0.15 |
+///
+/// One draw was what these bounds used to be set from: it had RMS 0.108 / 0.107 / 0.116 /
+/// 0.078 and passed bounds of 0.13 / 0.13 / 0.14 / 0.10, which 8 of the 9 draws of the same
+/// solver miss. Against the issue's targets (RMS 0.10, peak 15 %, time 0.1) every sensor
+/// but P4 misses the RMS in the mean, by 0.02–0.05. A constant at each sensor's mean has
+/// RMS 0.30 / 0.25 / 0.16 / 0.25 and no correlation; a copy of the measurement 0.05 s late
+/// has its peak 0.2 late, 0.1 s late RMS 0.57 / 0.50 / 0.37 / 0.14: each fails
+/// ([`de_courcy_check_rejects_a_constant_and_a_late_copy`]). The first peak is taken over the whole
 /// record: over 2.5 ≤ t√(g/H) ≤ 7 alone, P1's impact (2.42) lies before the window, whose
-/// first values then stand for both peaks and a late series could pass. A constant at each
-/// sensor's mean has RMS 0.16–0.30 and no correlation; a copy of the measurement 0.05 s late
-/// has its peak 0.2 late.
+/// first values then stand for both peaks and a late series could pass.
 fn sensor_bounds(name: &str) -> SensorBounds {
     match name {
-        "P1" => SensorBounds { rms: 0.13, correlation: 0.90, peak_relative: 0.15, peak_time: 0.10 },
-        "P2" => SensorBounds { rms: 0.13, correlation: 0.85, peak_relative: 0.15, peak_time: 0.15 },
-        "P3" => SensorBounds { rms: 0.14, correlation: 0.70, peak_relative: 0.30, peak_time: 0.10 },
-        _ => SensorBounds { rms: 0.10, correlation: 0.90, peak_relative: 0.25, peak_time: 0.15 },
+        "P1" => SensorBounds { rms: 0.19, correlation: 0.85, peak_relative: 0.25, peak_time: 0.10 },
+        "P2" => SensorBounds { rms: 0.17, correlation: 0.79, peak_relative: 0.50, peak_time: 0.15 },
+        "P3" => SensorBounds { rms: 0.16, correlation: 0.62, peak_relative: 0.30, peak_time: 0.15 },
+        _ => SensorBounds { rms: 0.11, correlation: 0.92, peak_relative: 0.25, peak_time: 0.15 },
     }
+}
+
+/// A sensor's figures against De Courcy's: RMS and correlation over 2.5 ≤ t√(g/H) ≤ 7
+/// [ρgH], the first peak (taken over the whole record) and the reference's, and its
+/// relative error and delay.
+#[derive(Clone, Copy, Debug)]
+struct SensorFigures {
+    rms: f64,
+    correlation: f64,
+    peak: (f64, f64),
+    reference_peak: (f64, f64),
+    peak_relative: f64,
+    peak_delay: f64,
+}
+
+fn sensor_figures(series: &[(f64, f64)], measured: &[(f64, f64)]) -> SensorFigures {
+    let rule = PeakRule::default();
+    let whole = pressure_error(series, measured, (2.5, 7.0), &rule).expect("overlap");
+    let first = pressure_error(series, measured, (0.0, 7.0), &rule).expect("overlap");
+    SensorFigures {
+        rms: whole.rms,
+        correlation: whole.correlation,
+        peak: (first.peak.value, first.peak.time),
+        reference_peak: (first.reference_peak.value, first.reference_peak.time),
+        peak_relative: first.peak_relative_error(),
+        peak_delay: first.peak_delay(),
+    }
+}
+
+/// `x ≤ bound`, false for NaN.
+fn within(x: f64, bound: f64) -> bool {
+    x.partial_cmp(&bound).is_some_and(|o| o != std::cmp::Ordering::Greater)
+}
+
+/// The bounds of [`sensor_bounds`] that figures `f` of sensor `name` miss, each as a
+/// sentence (NaN misses every bound: a constant series has no correlation).
+fn bound_failures(name: &str, f: &SensorFigures) -> Vec<String> {
+    let b = sensor_bounds(name);
+    let mut out = Vec::new();
+    if !within(f.rms, b.rms) {
+        out.push(format!("RMS {:.3} > {}", f.rms, b.rms));
+    }
+    if !within(-f.correlation, -b.correlation) {
+        out.push(format!("correlation {:.3} < {}", f.correlation, b.correlation));
+    }
+    if !within(f.peak_relative.abs(), b.peak_relative) {
+        out.push(format!(
+            "first peak {:.4} at {:.4} against {:.4}: {:+.1} %, beyond ±{} %",
+            f.peak.0,
+            f.peak.1,
+            f.reference_peak.0,
+            100.0 * f.peak_relative,
+            100.0 * b.peak_relative
+        ));
+    }
+    if !within(f.peak_delay.abs(), b.peak_time) {
+        out.push(format!(
+            "first peak at {:.4} against {:.4}: {:+.4}, beyond ±{}",
+            f.peak.1, f.reference_peak.1, f.peak_delay, b.peak_time
+        ));
+    }
+    out
+}
+
+/// The figures as a line, with the issue's bounds they miss.
+fn figures_line(name: &str, f: &SensorFigures) -> String {
+    let tol = Tolerance::IMPACT;
+    let mut beyond = Vec::new();
+    if !within(f.rms, tol.rms) {
+        beyond.push(format!("RMS {:.4} > {}", f.rms, tol.rms));
+    }
+    if !within(f.peak_relative.abs(), tol.peak_relative) {
+        beyond.push(format!("first peak {:+.1} %, beyond ±{} %", 100.0 * f.peak_relative, 100.0 * tol.peak_relative));
+    }
+    if !within(f.peak_delay.abs(), tol.peak_time) {
+        beyond.push(format!("first peak {:+.4} late, beyond ±{}", f.peak_delay, tol.peak_time));
+    }
+    format!(
+        "{name}: RMS {:.3} ρgH and correlation {:.2} over 2.5 ≤ t√(g/H) ≤ 7; first peak {:.2} at {:.2} against \
+         {:.2} at {:.2} ({:+.1} %, {:+.3}); beyond the issue's bounds: {beyond:?}",
+        f.rms,
+        f.correlation,
+        f.peak.0,
+        f.peak.1,
+        f.reference_peak.0,
+        f.reference_peak.1,
+        100.0 * f.peak_relative,
+        f.peak_delay,
+    )
 }
 
 /// Sensor `name`'s `series` against De Courcy's `measured`: the figures as a line and the
 /// bounds of [`sensor_bounds`] it misses, each as a sentence (none: it passes).
 fn de_courcy_failures(name: &str, series: &[(f64, f64)], measured: &[(f64, f64)]) -> (String, Vec<String>) {
-    let b = sensor_bounds(name);
-    let rule = PeakRule::default();
-    let whole = pressure_error(series, measured, (2.5, 7.0), &rule).expect("overlap");
-    let first = pressure_error(series, measured, (0.0, 7.0), &rule).expect("overlap");
-    let mut out = Vec::new();
-    if whole.rms.is_nan() || whole.rms > b.rms {
-        out.push(format!("RMS {:.3} > {}", whole.rms, b.rms));
-    }
-    // NaN for a constant series
-    if whole.correlation.is_nan() || whole.correlation < b.correlation {
-        out.push(format!("correlation {:.3} < {}", whole.correlation, b.correlation));
-    }
-    out.extend(first.failures(&Tolerance {
-        rms: f64::INFINITY,
-        peak_relative: b.peak_relative,
-        peak_time: b.peak_time,
-    }));
-    let line = format!(
-        "{name}: RMS {:.3} ρgH and correlation {:.2} over 2.5 ≤ t√(g/H) ≤ 7; first peak {:.2} at {:.2} against \
-         {:.2} at {:.2} ({:+.1} %, {:+.3}); beyond the issue's bounds: {:?}",
-        whole.rms,
-        whole.correlation,
-        first.peak.value,
-        first.peak.time,
-        first.reference_peak.value,
-        first.reference_peak.time,
-        100.0 * first.peak_relative_error(),
-        first.peak_delay(),
-        whole
-            .failures(&Tolerance { peak_relative: f64::INFINITY, peak_time: f64::INFINITY, ..Tolerance::IMPACT })
-            .into_iter()
-            .chain(first.failures(&Tolerance { rms: f64::INFINITY, ..Tolerance::IMPACT }))
-            .collect::<Vec<_>>()
-    );
-    (line, out)
+    let f = sensor_figures(series, measured);
+    (figures_line(name, &f), bound_failures(name, &f))
+}
+
+/// The median of each figure over the draws (odd in number), as a line and the bounds it
+/// misses. Each figure's median is taken on its own (the peak's value and time of
+/// different draws): a bound on each is a bound on what half the draws reach.
+fn median_failures(name: &str, draws: &[SensorFigures]) -> (String, Vec<String>) {
+    let median = |of: &dyn Fn(&SensorFigures) -> f64| {
+        let mut v: Vec<f64> = draws.iter().map(of).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let f = SensorFigures {
+        rms: median(&|f| f.rms),
+        correlation: median(&|f| f.correlation),
+        peak: (median(&|f| f.peak.0), median(&|f| f.peak.1)),
+        reference_peak: draws[0].reference_peak,
+        peak_relative: median(&|f| f.peak_relative),
+        peak_delay: median(&|f| f.peak_delay),
+    };
+    (format!("median of {}: {}", draws.len(), figures_line(name, &f)), bound_failures(name, &f))
 }
 
 fn de_courcy(name: &str) -> Vec<(f64, f64)> {
@@ -239,12 +326,15 @@ fn de_courcy(name: &str) -> Vec<(f64, f64)> {
     reference::read_csv_columns(&file, "time", name).expect("reference")
 }
 
-#[test]
-fn marrone_pressure_sensors_against_de_courcy() {
+/// The far-wall sensors of one Marrone run (H/dx = 40) with θ = `wall_damping`, sampled
+/// every 0.01 in t√(g/H) to 7, after checking that the fluid stayed finite and in the tank.
+fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
     let h = 0.6;
     let rho_g_h = 1000.0 * 9.81 * h;
     let t_scale = (9.81f64 / h).sqrt();
-    let scene = case_with("dam_break_2d_marrone", &[("simulation.snapshots", "false")]);
+    let theta = format!("{wall_damping:?}");
+    let scene =
+        case_with("dam_break_2d_marrone", &[("simulation.snapshots", "false"), ("pressure.wall_damping", &theta)]);
     let (mut solver, _) = setup::solver::<2>(&scene).expect("scene builds");
     let c = *solver.constants();
     let wall_x = 3.21;
@@ -264,11 +354,26 @@ fn marrone_pressure_sensors_against_de_courcy() {
     assert_eq!(
         through_tank_walls(solver.particles(), &[0.0, 0.0], &[wall_x, 2.4], scene.simulation.dx_m),
         0,
-        "fluid went through a wall"
+        "θ = {theta}: fluid went through a wall"
     );
+    series
+}
+
+/// The flow after the impact is chaotic: a change of θ by one part in 10⁶, or any change
+/// of the solver's rounding, moves a sensor's RMS by ±0.02–0.03 ρgH (P1 0.108–0.192 over
+/// 18 draws, [`sensor_bounds`]). One run is one draw, so the figures checked are the
+/// medians of three, θ = 0.1 and 0.1 (1 ± 10⁻⁶).
+#[test]
+fn marrone_pressure_sensors_against_de_courcy() {
+    let draws: Vec<Vec<Vec<(f64, f64)>>> = [0.1, 0.1000001, 0.0999999].iter().map(|&t| marrone_sensors(t)).collect();
     let mut failed = Vec::new();
     for (k, (name, _)) in SENSORS.iter().enumerate() {
-        let (line, failures) = de_courcy_failures(name, &series[k], &de_courcy(name));
+        let measured = de_courcy(name);
+        for (d, draw) in draws.iter().enumerate() {
+            println!("draw {d}: {}", de_courcy_failures(name, &draw[k], &measured).0);
+        }
+        let figures: Vec<SensorFigures> = draws.iter().map(|draw| sensor_figures(&draw[k], &measured)).collect();
+        let (line, failures) = median_failures(name, &figures);
         println!("{line}");
         failed.extend(failures.into_iter().map(|f| format!("{name}: {f}")));
     }

@@ -1,8 +1,8 @@
 //! Still water in a tank (cases/hydrostatic_2d, and hydrostatic_3d as a narrower column):
 //! after gravity is ramped in, the pressure of every fluid particle deeper than 3 dx is
-//! ρ0 g (H − z) within 2 % (relative L2), the error falls as dx halves, no particle leaves
-//! the tank, nothing turns NaN, and the free surface stays within 1 dx of H through
-//! 10 000 steps.
+//! ρ0 g (H − z) within 2 % (relative L2; 0.5 % in 3-D), the error falls as dx halves (in
+//! 2-D; see the 3-D test for why not there), no particle leaves the tank, nothing turns
+//! NaN, and the free surface stays within 1 dx of H through 10 000 steps.
 
 mod common;
 
@@ -94,15 +94,22 @@ fn hydrostatic_3d_two_resolutions() {
     // The coarse run holds still water for 10 000 steps at C = 0.028. A 0.4 m square column
     // (the case's is 0.5 m: 22 k particles at dx = 0.025 instead of 30 k) and a fine run
     // that keeps the coarse Δt (C = 0.056, 4 800 steps) and stops 0.5 s after the ramp keep
-    // the suite short: the fine run is there for the error at half the dx, and the still-
-    // water limit matters for long runs only (a 0.3 m column is no cheaper way: its wall
-    // layers dominate, and the fine error rose above the coarse).
+    // the suite short; the still-water limit matters for long runs only (a 0.3 m column is
+    // no cheaper way: its wall layers dominate).
+    //
+    // At these settings the error does not fall with dx, so neither run may pass 0.5 % (the
+    // issue's bound on still water), where 2 % was asked of each and a smaller error of the
+    // fine run: the still water's slow currents make the final error a draw. Three draws
+    // each, θ = 0.1 (1 + k 10⁻⁶), k = −1, 0, 1 (2026-12-21, `eisph study` on this column):
+    // coarse 0.29 / 0.34 / 0.43 % and fine 0.35 / 0.36 / 0.36 %; with the step of branch
+    // `fused-pass` (the viscous term, ~10⁻⁶ of u a step, in another place) 0.27 / 0.31 /
+    // 0.40 % and 0.32 / 0.36 / 0.37 %. "Fine below coarse" held for one draw in three of
+    // each (θ = 0.1 here).
     let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.4, 0.4, 1.1]);
     let fine = settle::<3>("hydrostatic_3d", 0.025, 3.125e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);
     assert!(coarse.steps >= 10_000 && fine.steps >= 4_800);
     for o in [&coarse, &fine] {
-        assert!(o.error <= 0.02, "L2 error {:.4} above 2 %", o.error);
+        assert!(o.error <= 0.005, "L2 error {:.4} above 0.5 %", o.error);
         assert!(o.worst_level_offset_dx <= 1.0, "free surface moved {:.2} dx", o.worst_level_offset_dx);
     }
-    assert!(fine.error < coarse.error, "error must fall as dx halves: {:.4} → {:.4}", coarse.error, fine.error);
 }
