@@ -13,10 +13,11 @@
 mod common;
 
 use common::*;
-use eisph::pressure_error::{PeakRule, Tolerance, pressure_error};
+use eisph::pressure_error::{Peak, PeakRule, PressureError, Tolerance, pressure_error};
 use eisph::reference;
 use eisph::setup;
 use eisph::study::{FrontError, front_error};
+use eisph_physics::Kind;
 use eisph_physics::probes;
 
 /// Front position x [m] against time [s] up to `end`, sampled every step, with checks that
@@ -24,6 +25,7 @@ use eisph_physics::probes;
 fn front_series<const D: usize>(scene: &eisph::scene::Scene, end: f64, tank_hi: &[f64]) -> Vec<(f64, f64)> {
     let dx = scene.simulation.dx_m;
     let (mut solver, _) = setup::solver::<D>(scene).expect("scene builds");
+    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
     let mut series = vec![(0.0, probes::front(&solver.sub, None).expect("fluid"))];
     while solver.time() < end {
         solver.step().expect("stable");
@@ -32,6 +34,7 @@ fn front_series<const D: usize>(scene: &eisph::scene::Scene, end: f64, tank_hi: 
     let ps = solver.particles();
     assert!(all_finite(ps));
     assert_eq!(through_tank_walls(ps, &vec![0.0; D], tank_hi, dx), 0, "fluid went through a wall");
+    assert_eq!(ps.count_by_kind()[Kind::Fluid as usize], fluid, "fluid not conserved");
     series
 }
 
@@ -205,120 +208,83 @@ fn sensor_bounds(name: &str) -> SensorBounds {
     }
 }
 
-/// A sensor's figures against De Courcy's: RMS and correlation over 2.5 ≤ t√(g/H) ≤ 7
-/// [ρgH], the first peak (taken over the whole record) and the reference's, and its
-/// relative error and delay.
+/// A sensor's figures against De Courcy's: RMS and correlation over 2.5 ≤ t√(g/H) ≤ 7,
+/// and the first peak taken over the whole record.
 #[derive(Clone, Copy, Debug)]
 struct SensorFigures {
-    rms: f64,
-    correlation: f64,
-    peak: (f64, f64),
-    reference_peak: (f64, f64),
-    peak_relative: f64,
-    peak_delay: f64,
+    whole: PressureError,
+    first: PressureError,
 }
 
 fn sensor_figures(series: &[(f64, f64)], measured: &[(f64, f64)]) -> SensorFigures {
     let rule = PeakRule::default();
-    let whole = pressure_error(series, measured, (2.5, 7.0), &rule).expect("overlap");
-    let first = pressure_error(series, measured, (0.0, 7.0), &rule).expect("overlap");
     SensorFigures {
-        rms: whole.rms,
-        correlation: whole.correlation,
-        peak: (first.peak.value, first.peak.time),
-        reference_peak: (first.reference_peak.value, first.reference_peak.time),
-        peak_relative: first.peak_relative_error(),
-        peak_delay: first.peak_delay(),
+        whole: pressure_error(series, measured, (2.5, 7.0), &rule).expect("overlap"),
+        first: pressure_error(series, measured, (0.0, 7.0), &rule).expect("overlap"),
     }
 }
 
-/// `x ≤ bound`, false for NaN.
-fn within(x: f64, bound: f64) -> bool {
-    x.partial_cmp(&bound).is_some_and(|o| o != std::cmp::Ordering::Greater)
-}
-
-/// The bounds of [`sensor_bounds`] that figures `f` of sensor `name` miss, each as a
-/// sentence (NaN misses every bound: a constant series has no correlation).
-fn bound_failures(name: &str, f: &SensorFigures) -> Vec<String> {
-    let b = sensor_bounds(name);
+/// Figures `f` of sensor `name` as a line, and the bounds of [`sensor_bounds`] they miss,
+/// each as a sentence (none: they pass).
+fn figures_failures(name: &str, f: &SensorFigures) -> (String, Vec<String>) {
+    let (b, whole, first) = (sensor_bounds(name), &f.whole, &f.first);
     let mut out = Vec::new();
-    if !within(f.rms, b.rms) {
-        out.push(format!("RMS {:.3} > {}", f.rms, b.rms));
+    if whole.rms.is_nan() || whole.rms > b.rms {
+        out.push(format!("RMS {:.3} > {}", whole.rms, b.rms));
     }
-    if !within(-f.correlation, -b.correlation) {
-        out.push(format!("correlation {:.3} < {}", f.correlation, b.correlation));
+    // NaN for a constant series
+    if whole.correlation.is_nan() || whole.correlation < b.correlation {
+        out.push(format!("correlation {:.3} < {}", whole.correlation, b.correlation));
     }
-    if !within(f.peak_relative.abs(), b.peak_relative) {
-        out.push(format!(
-            "first peak {:.4} at {:.4} against {:.4}: {:+.1} %, beyond ±{} %",
-            f.peak.0,
-            f.peak.1,
-            f.reference_peak.0,
-            100.0 * f.peak_relative,
-            100.0 * b.peak_relative
-        ));
-    }
-    if !within(f.peak_delay.abs(), b.peak_time) {
-        out.push(format!(
-            "first peak at {:.4} against {:.4}: {:+.4}, beyond ±{}",
-            f.peak.1, f.reference_peak.1, f.peak_delay, b.peak_time
-        ));
-    }
-    out
-}
-
-/// The figures as a line, with the issue's bounds they miss.
-fn figures_line(name: &str, f: &SensorFigures) -> String {
-    let tol = Tolerance::IMPACT;
-    let mut beyond = Vec::new();
-    if !within(f.rms, tol.rms) {
-        beyond.push(format!("RMS {:.4} > {}", f.rms, tol.rms));
-    }
-    if !within(f.peak_relative.abs(), tol.peak_relative) {
-        beyond.push(format!("first peak {:+.1} %, beyond ±{} %", 100.0 * f.peak_relative, 100.0 * tol.peak_relative));
-    }
-    if !within(f.peak_delay.abs(), tol.peak_time) {
-        beyond.push(format!("first peak {:+.4} late, beyond ±{}", f.peak_delay, tol.peak_time));
-    }
-    format!(
+    out.extend(first.failures(&Tolerance {
+        rms: f64::INFINITY,
+        peak_relative: b.peak_relative,
+        peak_time: b.peak_time,
+    }));
+    let line = format!(
         "{name}: RMS {:.3} ρgH and correlation {:.2} over 2.5 ≤ t√(g/H) ≤ 7; first peak {:.2} at {:.2} against \
-         {:.2} at {:.2} ({:+.1} %, {:+.3}); beyond the issue's bounds: {beyond:?}",
-        f.rms,
-        f.correlation,
-        f.peak.0,
-        f.peak.1,
-        f.reference_peak.0,
-        f.reference_peak.1,
-        100.0 * f.peak_relative,
-        f.peak_delay,
-    )
+         {:.2} at {:.2} ({:+.1} %, {:+.3}); beyond the issue's bounds: {:?}",
+        whole.rms,
+        whole.correlation,
+        first.peak.value,
+        first.peak.time,
+        first.reference_peak.value,
+        first.reference_peak.time,
+        100.0 * first.peak_relative_error(),
+        first.peak_delay(),
+        whole
+            .failures(&Tolerance { peak_relative: f64::INFINITY, peak_time: f64::INFINITY, ..Tolerance::IMPACT })
+            .into_iter()
+            .chain(first.failures(&Tolerance { rms: f64::INFINITY, ..Tolerance::IMPACT }))
+            .collect::<Vec<_>>()
+    );
+    (line, out)
 }
 
-/// Sensor `name`'s `series` against De Courcy's `measured`: the figures as a line and the
-/// bounds of [`sensor_bounds`] it misses, each as a sentence (none: it passes).
+/// Sensor `name`'s `series` against De Courcy's `measured` ([`figures_failures`]).
 fn de_courcy_failures(name: &str, series: &[(f64, f64)], measured: &[(f64, f64)]) -> (String, Vec<String>) {
-    let f = sensor_figures(series, measured);
-    (figures_line(name, &f), bound_failures(name, &f))
+    figures_failures(name, &sensor_figures(series, measured))
 }
 
-/// The median of each figure over the draws (odd in number), as a line and the bounds it
-/// misses. Each figure's median is taken on its own (the peak's value and time of
-/// different draws): a bound on each is a bound on what half the draws reach.
+/// The median of each figure over the draws (odd in number; one reference), as a line and
+/// the bounds it misses. Each figure's median is taken on its own (the peak's value and
+/// time of different draws): a bound on each is a bound on what half the draws reach.
 fn median_failures(name: &str, draws: &[SensorFigures]) -> (String, Vec<String>) {
     let median = |of: &dyn Fn(&SensorFigures) -> f64| {
         let mut v: Vec<f64> = draws.iter().map(of).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
+    let (whole, first) = (draws[0].whole, draws[0].first);
     let f = SensorFigures {
-        rms: median(&|f| f.rms),
-        correlation: median(&|f| f.correlation),
-        peak: (median(&|f| f.peak.0), median(&|f| f.peak.1)),
-        reference_peak: draws[0].reference_peak,
-        peak_relative: median(&|f| f.peak_relative),
-        peak_delay: median(&|f| f.peak_delay),
+        whole: PressureError { rms: median(&|f| f.whole.rms), correlation: median(&|f| f.whole.correlation), ..whole },
+        first: PressureError {
+            peak: Peak { value: median(&|f| f.first.peak.value), time: median(&|f| f.first.peak.time) },
+            ..first
+        },
     };
-    (format!("median of {}: {}", draws.len(), figures_line(name, &f)), bound_failures(name, &f))
+    let (line, failures) = figures_failures(name, &f);
+    (format!("median of {}: {line}", draws.len()), failures)
 }
 
 fn de_courcy(name: &str) -> Vec<(f64, f64)> {
@@ -336,6 +302,7 @@ fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
     let scene =
         case_with("dam_break_2d_marrone", &[("simulation.snapshots", "false"), ("pressure.wall_damping", &theta)]);
     let (mut solver, _) = setup::solver::<2>(&scene).expect("scene builds");
+    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
     let c = *solver.constants();
     let wall_x = 3.21;
     let mut series = vec![Vec::new(); SENSORS.len()];
@@ -356,6 +323,7 @@ fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
         0,
         "θ = {theta}: fluid went through a wall"
     );
+    assert_eq!(solver.particles().count_by_kind()[Kind::Fluid as usize], fluid, "θ = {theta}: fluid not conserved");
     series
 }
 

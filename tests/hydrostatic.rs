@@ -8,8 +8,8 @@ mod common;
 
 use common::*;
 use eisph::setup;
-use eisph_physics::Vector;
 use eisph_physics::probes;
+use eisph_physics::{Kind, Vector};
 
 struct Outcome {
     error: f64,
@@ -35,6 +35,7 @@ fn settle<const D: usize>(name: &str, dx: f64, dt: f64, end: f64, fill: f64, tan
         ],
     );
     let (mut solver, domain) = setup::solver::<D>(&scene).expect("scene builds");
+    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
     let c = *solver.constants();
     let mut centre = Vector::<D>::ZERO;
     for k in 0..D - 1 {
@@ -62,6 +63,7 @@ fn settle<const D: usize>(name: &str, dx: f64, dt: f64, end: f64, fill: f64, tan
     report(name, dx, &o);
     assert!(all_finite(ps), "{name}: non-finite state");
     assert_eq!(through_tank_walls(ps, &vec![0.0; D], tank_hi, dx), 0, "{name}: fluid went through a wall");
+    assert_eq!(ps.count_by_kind()[Kind::Fluid as usize], fluid, "{name}: fluid not conserved");
     o
 }
 
