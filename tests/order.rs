@@ -11,8 +11,9 @@
 //! `eisph_physics::shifting`) the worst snapshots measured 0.38 % (Marrone, H/dx = 40),
 //! 0.27 % (H/dx = 80, not run here: minutes) and 0.19 % (dam_break_2d, A = 20); these tests
 //! assert the target with that option on. The cases do not ship it: on the Marrone case it
-//! raised the De Courcy sensors' RMS (P1 0.108 → 0.143 ρgH, P2 0.107 → 0.141), beyond
-//! tests/dam_break.rs's bounds. Every run must also keep the fluid's mean ⟨ρ⟩ near ρ0: a
+//! raises the De Courcy sensors' RMS beyond the draws' scatter (nine θ draws each: P1
+//! 0.149 ± 0.024 → 0.179 ± 0.027 ρgH, P2 0.129 ± 0.020 → 0.160 ± 0.018; README "Particle
+//! shifting"). Every run must also keep the fluid's mean ⟨ρ⟩ near ρ0: a
 //! shift that spreads or packs the fluid shows there first (twice the surface stiffness
 //! packed the Marrone fluid by 13 %).
 

@@ -40,8 +40,8 @@
 //! bypasses the wall guard, which limits u. Left out of the walls' supports altogether
 //! (0.66 %) or parting pairs to 0.75 dx only, the sensors did no better. It is off by
 //! default: every form measured raised the Marrone case's De Courcy sensor RMS over
-//! 2.5 ≤ t√(g/H) ≤ 7 (B = 1: P1 0.108 → 0.143 ρgH, P2 0.107 → 0.141; B = 0.5: 0.135 and
-//! 0.140, P1's first peak 3.00 against 2.30) beyond tests/dam_break.rs's bounds, and on
+//! 2.5 ≤ t√(g/H) ≤ 7 (B = 1, means of nine θ draws: P1 0.149 → 0.179 ρgH, P2 0.129 →
+//! 0.160; B = 0.5, one draw: P1's first peak 3.00 against 2.30), and on
 //! dam_break_2d it moved the front's lead (a/10: 0.085 → 0.12; error 0.033 → 0.045).
 //!
 //! Why the surface is treated so (each measured on cases/dam_break_2d_marrone, README
