@@ -49,8 +49,10 @@ const FORMAT: u32 = 2;
 const KEEP: usize = 2;
 /// Bytes of a particle file's header: magic, dimension, rank, count.
 const HEADER: usize = 32;
-/// Particles a particle file is written and read by at a time.
-const BLOCK: u32 = 1 << 14;
+/// Particles a particle file is written and read by at a time: 83 kB of a 3-D particle
+/// file (1 << 14 held 1.3 MB, the largest allocation of a run's end on the 177 k-particle
+/// peer case, above the steps' peak).
+const BLOCK: u32 = 1 << 10;
 
 /// When a run writes a checkpoint (besides on SIGTERM/SIGINT).
 #[derive(Clone, Copy, Debug, PartialEq)]

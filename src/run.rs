@@ -785,6 +785,9 @@ fn run_rank<C: Comm + ?Sized, const D: usize>(
         None => (Vec::new(), Vec::new()),
     };
     let containment = check.summary(&mut run)?;
+    // No more steps: the trace and the plots take the memory the lists held instead of
+    // rising above the steps' peak (everything the summary reads of the solver is kept).
+    run.solver.release_step_buffers();
     let events = match run.trace.clone() {
         Some(t) => {
             let mine = serde_json::to_vec(&t.take()).map_err(|e| RunError::Invariant(format!("trace: {e}")))?;

@@ -349,6 +349,12 @@ impl<const D: usize> Solver<D> {
         &self.sub.particles
     }
 
+    /// Frees the lists and step scratch after the last step; a step after needs [`Solver::neighbours`].
+    pub fn release_step_buffers(&mut self) {
+        self.sub.release_lists();
+        (self.scratch, self.krylov) = (Scratch::default(), Krylov::default());
+    }
+
     /// Advances one time step of a single subdomain.
     pub fn step(&mut self) -> Result<StepStats, SolverError> {
         self.step_with(&mut Local)
@@ -360,6 +366,7 @@ impl<const D: usize> Solver<D> {
     /// neighbours. The neighbour search belongs to the next step; doing it at the end
     /// leaves the cells of the new positions ready for probes.
     pub fn step_with(&mut self, ex: &mut dyn Exchange<D>) -> Result<StepStats, SolverError> {
+        assert!(!self.sub.lists_released(), "a step needs neighbour lists: neighbours() first");
         let dt = self.dt_next;
         let g = Vector::<D>::vertical(-self.params.gravity_at(self.time));
         let (mut stats, unstable) = match self.params.pressure {

@@ -240,6 +240,23 @@ impl<const D: usize> Subdomain<D> {
         self.link_dummies();
     }
 
+    /// Frees what only a step needs — the neighbour lists, the dummy links and the sort's
+    /// scratch — once no more steps follow (the run's wrap-up: plots then render in the
+    /// memory the lists held instead of above the steps' peak). [`Subdomain::build_lists`]
+    /// makes them again; until then [`Subdomain::lists_released`] is true.
+    pub fn release_lists(&mut self) {
+        for v in [&mut self.keys, &mut self.counts, &mut self.order, &mut self.parent_index] {
+            *v = Vec::new();
+        }
+        self.blocks = Vec::new();
+        self.done = Vec::new();
+    }
+
+    /// True when owned particles have no neighbour lists ([`Subdomain::release_lists`]).
+    pub fn lists_released(&self) -> bool {
+        self.blocks.is_empty() && self.n_owned > 0
+    }
+
     /// Sort, cell table, lists and links for a subdomain without halo.
     pub fn rebuild(&mut self, support2: f64) {
         self.sort_owned();

@@ -710,9 +710,8 @@ fn wall_guard_stops_fluid_at_the_wall_face() {
 // ---------------------------------------------------------------------------------------
 // 8. Determinism across threads and block sizes.
 
-/// 100 steps of a 2-D dam break (a 0.4 m × 0.4 m column at the left of a 1.6 m tank);
-/// the state sorted by id as bits, and the last step's maximum speed.
-fn dam_break(parallel: bool, block_size: usize) -> (State, f64) {
+/// A 2-D dam break: a 0.4 m × 0.4 m column at the left of a 1.6 m tank, two sweeps a step.
+fn dam_break_solver() -> Solver<2> {
     let dx = 0.01;
     let mut p = params(KernelKind::WendlandC2, 1.4, true);
     p.dx = dx;
@@ -725,7 +724,13 @@ fn dam_break(parallel: bool, block_size: usize) -> (State, f64) {
     builder.fluid_block(&Aabb { min: Vector::ZERO, max: Vector([0.4, 0.4]) }, &[]).unwrap();
     builder.tank(&Aabb { min: Vector::ZERO, max: Vector([1.6, 0.8]) }).unwrap();
     let pad = Vector([0.1, 0.1]);
-    let mut s = Solver::new(p, builder.finish(), Vector::ZERO, Vector::ZERO - pad, Vector([1.6, 0.8]) + pad);
+    Solver::new(p, builder.finish(), Vector::ZERO, Vector::ZERO - pad, Vector([1.6, 0.8]) + pad)
+}
+
+/// 100 steps of [`dam_break_solver`]; the state sorted by id as bits, and the last step's
+/// maximum speed.
+fn dam_break(parallel: bool, block_size: usize) -> (State, f64) {
+    let mut s = dam_break_solver();
     s.sub.set_parallel(parallel);
     s.sub.set_block_size(block_size);
     let mut speed = 0.0;
@@ -734,6 +739,40 @@ fn dam_break(parallel: bool, block_size: usize) -> (State, f64) {
     }
     assert!(s.sub.blocks().len() >= 2 || block_size > s.sub.n_owned(), "the run must be split into blocks");
     (state_by_id(s.particles()), speed)
+}
+
+/// The run's wrap-up frees the lists and the step's scratch; `neighbours` makes them again,
+/// and the steps after are the same bits as without the release.
+#[test]
+fn released_step_buffers_come_back_the_same() {
+    let mut kept = dam_break_solver();
+    let mut released = dam_break_solver();
+    for s in [&mut kept, &mut released] {
+        for _ in 0..20 {
+            s.step().expect("stable");
+        }
+    }
+    let bytes = |s: &Solver<2>, what: &str| s.memory().iter().filter(|m| m.0 == what).map(|m| m.1).sum::<usize>();
+    assert!(bytes(&released, "neighbour lists") > 0 && bytes(&released, "stage scratch") > 0);
+    released.release_step_buffers();
+    assert_eq!(bytes(&released, "neighbour lists"), 0);
+    assert_eq!(bytes(&released, "stage scratch"), 0);
+    assert_eq!(bytes(&released, "dummy links"), 0);
+    released.neighbours(&mut Local).expect("local");
+    for s in [&mut kept, &mut released] {
+        for _ in 0..20 {
+            s.step().expect("stable");
+        }
+    }
+    assert!(state_by_id(released.particles()) == state_by_id(kept.particles()), "not the same bits");
+}
+
+#[test]
+#[should_panic(expected = "neighbours() first")]
+fn a_step_after_the_release_needs_the_lists_again() {
+    let mut s = dam_break_solver();
+    s.release_step_buffers();
+    let _ = s.step();
 }
 
 #[test]
