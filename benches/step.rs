@@ -91,6 +91,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         ghost_surface: true,
         shifting: None,
         gradient: Default::default(),
+        density_error_diffusion: 0.0,
         time_step: TimeStepPolicy::Fixed { dt: 0.05 * h / (2.0 * G * column_height).sqrt() },
     }
 }

@@ -330,6 +330,11 @@ pub struct Pressure {
     /// (`eisph_physics::correction`): "symmetric" (default) or "corrected".
     #[serde(default)]
     pub gradient: PressureGradient,
+    /// eisph, isph: δ of the density error's diffusion in the source term
+    /// (`eisph_physics::stages`): the α term takes (1 − δ) of a particle's own ρ0 − ⟨ρ⟩ and δ
+    /// of its neighbours' mean; 0: off.
+    #[serde(default)]
+    pub density_error_diffusion: f64,
     /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -410,6 +415,7 @@ impl Default for Pressure {
             shifting_max_over_dx: default_shifting_max(),
             shifting_surface: 0.0,
             gradient: PressureGradient::default(),
+            density_error_diffusion: 0.0,
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             sound_speed_m_s: None,
@@ -754,6 +760,18 @@ impl Scene {
         }
         if p.gradient != PressureGradient::Symmetric && p.solver == PressureSolver::Wcsph {
             return Err(invalid("pressure.gradient", "applies to eisph and isph (wcsph keeps its symmetric gradient)"));
+        }
+        if !(0.0..=1.0).contains(&p.density_error_diffusion) {
+            return Err(invalid(
+                "pressure.density_error_diffusion",
+                format!("{} is outside 0 … 1 (the neighbours' share of the density error)", p.density_error_diffusion),
+            ));
+        }
+        if p.density_error_diffusion > 0.0 && p.solver == PressureSolver::Wcsph {
+            return Err(invalid(
+                "pressure.density_error_diffusion",
+                "applies to eisph and isph (wcsph has density_diffusion, δ-SPH)",
+            ));
         }
         if !(p.shifting_max_over_dx > 0.0 && p.shifting_max_over_dx <= 0.5) {
             return Err(invalid(

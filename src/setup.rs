@@ -71,6 +71,7 @@ pub fn params(scene: &Scene) -> Params {
             surface: p.shifting_surface,
         }),
         gradient: p.gradient,
+        density_error_diffusion: p.density_error_diffusion,
         time_step: match scene.time_step {
             TimeStep::Fixed { dt_s } => TimeStepPolicy::Fixed { dt: dt_s },
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {

@@ -256,6 +256,13 @@ fn table() -> Vec<Row> {
             &["pressure.shifting_surface", "pressure.shifting > 0"],
             Some("shifting_surface ="),
         ),
+        row(
+            DB2,
+            &[("alpha = 2.0e-5", "alpha = 2.0e-5\ndensity_error_diffusion = 1.5")],
+            STRESS,
+            &["pressure.density_error_diffusion", "0 … 1"],
+            Some("density_error_diffusion ="),
+        ),
         row(DB2, &[("end_time_s = 0.3", "end_time_s = inf")], RUN, &["simulation.end_time_s"], Some("end_time_s =")),
         row(
             DB2,

@@ -114,7 +114,9 @@ fn reference_solvers_are_bitwise_identical_for_any_ranks_and_threads() {
 
 /// Particle shifting reads only what the step has exchanged (positions, ⟨ρ⟩): the same
 /// shift on any decomposition, the surface row's spacing shift included (its pairs are the
-/// list's, in list order). Coarse 2-D (a/20), 2 threads, 3 and 4 ranks.
+/// list's, in list order). So does the density error's diffusion in the source term (the
+/// neighbours' ⟨ρ⟩, exchanged with u*), on here too. Coarse 2-D (a/20), 2 threads, 3 and 4
+/// ranks.
 #[test]
 fn shifted_runs_are_bitwise_identical_for_any_ranks_and_threads() {
     let scene = common::case_with(
@@ -124,6 +126,7 @@ fn shifted_runs_are_bitwise_identical_for_any_ranks_and_threads() {
             ("simulation.output_interval_s", "1.0"),
             ("pressure.shifting", "20.0"),
             ("pressure.shifting_surface", "1.0"),
+            ("pressure.density_error_diffusion", "1.0"),
         ],
     );
     contract("2d-shifted", scene, &[(1, None, 2), (3, None, 1), (4, Some(Split { columns: 4, pieces: 1 }), 1)]);

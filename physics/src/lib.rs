@@ -10,6 +10,7 @@
 
 pub mod boundary;
 pub mod correction;
+mod density_error;
 pub mod error;
 pub mod exchange;
 pub mod geometry;

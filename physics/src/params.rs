@@ -77,6 +77,9 @@ pub struct Params {
     /// The pressure gradient's form in the correction ([`crate::correction`]).
     #[serde(default)]
     pub gradient: PressureGradient,
+    /// δ of the density error's diffusion in the source term ([`crate::stages`]; 0: off).
+    #[serde(default)]
+    pub density_error_diffusion: f64,
     pub time_step: TimeStepPolicy,
 }
 
@@ -106,6 +109,7 @@ impl Params {
             ghost_surface: true,
             shifting: None,
             gradient: PressureGradient::Symmetric,
+            density_error_diffusion: 0.0,
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         }
     }
@@ -149,6 +153,7 @@ impl Params {
             wall_damping: self.wall_damping,
             shifting: self.shifting.map(|s| ShiftConstants::new(&s, &kernel, self.dx, dim, self.rho0)),
             gradient: self.gradient,
+            density_error_diffusion: self.density_error_diffusion,
         }
     }
 

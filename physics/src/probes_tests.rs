@@ -28,6 +28,7 @@ fn constants(d: usize) -> Constants {
         wall_damping: 0.0,
         shifting: None,
         gradient: Default::default(),
+        density_error_diffusion: 0.0,
     }
 }
 

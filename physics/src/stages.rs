@@ -55,6 +55,7 @@
 //! first sweep (the sweep reads B_i of its own particle only). A step with K = 1 makes
 //! three passes: density + predict, source + sweep, correction.
 
+use crate::density_error::DensityError;
 use crate::kernel::Kernel;
 use crate::neighbours::BlockNeighbours;
 use crate::pairs::Pairs;
@@ -120,6 +121,8 @@ pub struct Constants {
     pub shifting: Option<ShiftConstants>,
     /// The form of the pressure gradient in the correction.
     pub gradient: PressureGradient,
+    /// δ of the density error's diffusion in the source term ([`source_sweep`]; 0: off).
+    pub density_error_diffusion: f64,
 }
 
 impl Constants {
@@ -392,7 +395,13 @@ impl<const D: usize> RowSums<D> {
 /// The source term from the divergence [A12 eq. 5].
 #[inline]
 fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
-    c.rho0 / dt * (div / rho) + c.alpha * (c.rho0 - rho) / (dt * dt)
+    source_with_error(c, div, rho, c.rho0 - rho, dt)
+}
+
+/// The source term with the density error ε = ρ0 − ⟨ρ⟩ given ([`DensityError`]).
+#[inline]
+fn source_with_error(c: &Constants, div: f64, rho: f64, error: f64, dt: f64) -> f64 {
+    c.rho0 / dt * (div / rho) + c.alpha * error / (dt * dt)
 }
 
 /// The normal of wall particle `i` with neighbours `js`: away from its boundary neighbours
@@ -434,16 +443,42 @@ pub fn source_sweep<const D: usize>(
     parent_index: &[u32],
     gravity: Vector<D>,
     dt: f64,
+    outputs: (&mut [f64], &mut [f64]),
+) {
+    let inputs = (kind, pos, (vel, vel_star), rho, p, parent_index);
+    // two loops, so that the shipped one (δ = 0) carries nothing of the diffusion
+    if c.density_error_diffusion > 0.0 {
+        source_sweep_rows::<D, true>(c, nb, inputs, gravity, dt, outputs);
+    } else {
+        source_sweep_rows::<D, false>(c, nb, inputs, gravity, dt, outputs);
+    }
+}
+
+/// What [`source_sweep`] reads of the particles: kind, x, (u, u*), ⟨ρ⟩, p and the dummies'
+/// parents.
+type SourceInputs<'a, const D: usize> =
+    (&'a [Kind], &'a [Vector<D>], (&'a [Vector<D>], &'a [Vector<D>]), &'a [f64], &'a [f64], &'a [u32]);
+
+/// [`source_sweep`]'s rows, with the density error diffused if `DIFFUSE`.
+#[inline(always)]
+fn source_sweep_rows<const D: usize, const DIFFUSE: bool>(
+    c: &Constants,
+    nb: &BlockNeighbours,
+    (kind, pos, (vel, vel_star), rho, p, parent_index): SourceInputs<'_, D>,
+    gravity: Vector<D>,
+    dt: f64,
     (source_out, p_out): (&mut [f64], &mut [f64]),
 ) {
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
+    let diffuse = DIFFUSE;
     let m = WallMotion { vel, vel_star, dt };
     let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         let xi = pos[i];
         let mut div = 0.0;
         let (mut a_sum, mut ap, mut mirror) = (0.0, 0.0, MirrorSums::new());
+        let mut error = DensityError::new(c.rho0, c.beta, c.density_error_diffusion);
         let mut wet = false;
         match kind[i] {
             Kind::Dummy => {
@@ -471,6 +506,9 @@ pub fn source_sweep<const D: usize>(
                         mirror.add(a, r, f, (vel_star[j], m.acc(j)));
                     } else {
                         ap += a * p[j];
+                    }
+                    if diffuse && kind[j].is_water() {
+                        error.add(a, rho[j]);
                     }
                 }
             }
@@ -501,7 +539,11 @@ pub fn source_sweep<const D: usize>(
         // (a solved wall's row has no mirrored neighbours: `finish` adds nothing to it)
         let mut sums = RowSums { a: a_sum, ap, mirror };
         sums.finish(c, vel_star[i], gravity, dt);
-        let b = source_of(c, div, rho[i], dt);
+        let b = if diffuse && kind[i] == Kind::Fluid {
+            source_with_error(c, div, rho[i], error.of(rho[i]), dt)
+        } else {
+            source_of(c, div, rho[i], dt)
+        };
         source_out[li] = b;
         p_out[li] = if kind[i] == Kind::Fluid && c.free_surface(rho[i]) { 0.0 } else { jacobi(c, &sums, b, wet) };
     }

@@ -176,7 +176,7 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 17] = [
+const KEYS: [Key; 18] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "kernel", table: "simulation", field: "kernel", kind: ValueKind::Text },
@@ -188,6 +188,12 @@ const KEYS: [Key; 17] = [
     Key { name: "alpha", table: "pressure", field: "alpha", kind: ValueKind::Float },
     Key { name: "wall_damping", table: "pressure", field: "wall_damping", kind: ValueKind::Float },
     Key { name: "gradient", table: "pressure", field: "gradient", kind: ValueKind::Text },
+    Key {
+        name: "density_error_diffusion",
+        table: "pressure",
+        field: "density_error_diffusion",
+        kind: ValueKind::Float,
+    },
     Key { name: "beta", table: "pressure", field: "beta", kind: ValueKind::Float },
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },
     Key { name: "dt", table: "time_step", field: "dt_s", kind: ValueKind::Float },

@@ -38,6 +38,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         ghost_surface: false,
         shifting: None,
         gradient: Default::default(),
+        density_error_diffusion: 0.0,
         time_step: TimeStepPolicy::Fixed { dt: 5e-4 },
     }
 }
