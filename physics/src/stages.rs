@@ -471,7 +471,6 @@ fn source_sweep_rows<const D: usize, const DIFFUSE: bool>(
 ) {
     let k = &c.kernel;
     let mirror_walls = c.wall_pressure == WallPressure::Extrapolated;
-    let diffuse = DIFFUSE;
     let m = WallMotion { vel, vel_star, dt };
     let (mut pairs, mut list) = (Pairs::default(), Vec::new());
     for (li, i) in nb.range().enumerate() {
@@ -507,7 +506,7 @@ fn source_sweep_rows<const D: usize, const DIFFUSE: bool>(
                     } else {
                         ap += a * p[j];
                     }
-                    if diffuse && kind[j].is_water() {
+                    if DIFFUSE && kind[j].is_water() {
                         error.add(a, rho[j]);
                     }
                 }
@@ -539,7 +538,7 @@ fn source_sweep_rows<const D: usize, const DIFFUSE: bool>(
         // (a solved wall's row has no mirrored neighbours: `finish` adds nothing to it)
         let mut sums = RowSums { a: a_sum, ap, mirror };
         sums.finish(c, vel_star[i], gravity, dt);
-        let b = if diffuse && kind[i] == Kind::Fluid {
+        let b = if DIFFUSE && kind[i] == Kind::Fluid {
             source_with_error(c, div, rho[i], error.of(rho[i]), dt)
         } else {
             source_of(c, div, rho[i], dt)
