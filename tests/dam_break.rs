@@ -17,7 +17,6 @@ use eisph::pressure_error::{Peak, PeakRule, PressureError, Tolerance, pressure_e
 use eisph::reference;
 use eisph::setup;
 use eisph::study::{FrontError, front_error};
-use eisph_physics::Kind;
 use eisph_physics::probes;
 
 /// Front position x [m] against time [s] up to `end`, sampled every step, with checks that
@@ -25,7 +24,7 @@ use eisph_physics::probes;
 fn front_series<const D: usize>(scene: &eisph::scene::Scene, end: f64, tank_hi: &[f64]) -> Vec<(f64, f64)> {
     let dx = scene.simulation.dx_m;
     let (mut solver, _) = setup::solver::<D>(scene).expect("scene builds");
-    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
+    let fluid = fluid_count(solver.particles());
     let mut series = vec![(0.0, probes::front(&solver.sub, None).expect("fluid"))];
     while solver.time() < end {
         solver.step().expect("stable");
@@ -34,7 +33,7 @@ fn front_series<const D: usize>(scene: &eisph::scene::Scene, end: f64, tank_hi: 
     let ps = solver.particles();
     assert!(all_finite(ps));
     assert_eq!(through_tank_walls(ps, &vec![0.0; D], tank_hi, dx), 0, "fluid went through a wall");
-    assert_eq!(ps.count_by_kind()[Kind::Fluid as usize], fluid, "fluid not conserved");
+    assert_eq!(fluid_count(ps), fluid, "fluid not conserved");
     series
 }
 
@@ -176,7 +175,7 @@ struct SensorBounds {
 /// [`marrone_pressure_sensors_against_de_courcy`]): RMS [ρgH], correlation, first peak
 /// against De Courcy's and its delay [t√(g/H)].
 ///
-/// From 18 draws at H/dx = 40 (2026-12-21; this solver and the one of branch `fused-pass`,
+/// From 18 draws at H/dx = 40 (2026-12-21; this solver and the one of branch `fused-pass` (e11ab51, not kept; README),
 /// whose EISPH step differs in where the viscous term enters, ~10⁻⁶ of u a step for water —
 /// each with θ = 0.1 (1 + k 10⁻⁶), k = −4 … 4; `eisph study cases/dam_break_2d_marrone.toml --error
 /// pressure --window 2.5,7 --vary wall_damping=…`): the RMS and correlation bounds are
@@ -302,7 +301,7 @@ fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
     let scene =
         case_with("dam_break_2d_marrone", &[("simulation.snapshots", "false"), ("pressure.wall_damping", &theta)]);
     let (mut solver, _) = setup::solver::<2>(&scene).expect("scene builds");
-    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
+    let fluid = fluid_count(solver.particles());
     let c = *solver.constants();
     let wall_x = 3.21;
     let mut series = vec![Vec::new(); SENSORS.len()];
@@ -323,7 +322,7 @@ fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
         0,
         "θ = {theta}: fluid went through a wall"
     );
-    assert_eq!(solver.particles().count_by_kind()[Kind::Fluid as usize], fluid, "θ = {theta}: fluid not conserved");
+    assert_eq!(fluid_count(solver.particles()), fluid, "θ = {theta}: fluid not conserved");
     series
 }
 

@@ -8,8 +8,8 @@ mod common;
 
 use common::*;
 use eisph::setup;
+use eisph_physics::Vector;
 use eisph_physics::probes;
-use eisph_physics::{Kind, Vector};
 
 struct Outcome {
     error: f64,
@@ -35,7 +35,7 @@ fn settle<const D: usize>(name: &str, dx: f64, dt: f64, end: f64, fill: f64, tan
         ],
     );
     let (mut solver, domain) = setup::solver::<D>(&scene).expect("scene builds");
-    let fluid = solver.particles().count_by_kind()[Kind::Fluid as usize];
+    let fluid = fluid_count(solver.particles());
     let c = *solver.constants();
     let mut centre = Vector::<D>::ZERO;
     for k in 0..D - 1 {
@@ -63,7 +63,7 @@ fn settle<const D: usize>(name: &str, dx: f64, dt: f64, end: f64, fill: f64, tan
     report(name, dx, &o);
     assert!(all_finite(ps), "{name}: non-finite state");
     assert_eq!(through_tank_walls(ps, &vec![0.0; D], tank_hi, dx), 0, "{name}: fluid went through a wall");
-    assert_eq!(ps.count_by_kind()[Kind::Fluid as usize], fluid, "{name}: fluid not conserved");
+    assert_eq!(fluid_count(ps), fluid, "{name}: fluid not conserved");
     o
 }
 
@@ -104,9 +104,9 @@ fn hydrostatic_3d_two_resolutions() {
     // fine run: the still water's slow currents make the final error a draw. Three draws
     // each, θ = 0.1 (1 + k 10⁻⁶), k = −1, 0, 1 (2026-12-21, `eisph study` on this column):
     // coarse 0.29 / 0.34 / 0.43 % and fine 0.35 / 0.36 / 0.36 %; with the step of branch
-    // `fused-pass` (the viscous term, ~10⁻⁶ of u a step, in another place) 0.27 / 0.31 /
-    // 0.40 % and 0.32 / 0.36 / 0.37 %. "Fine below coarse" held for one draw in three of
-    // each (θ = 0.1 here).
+    // `fused-pass` (e11ab51, not kept; the viscous term, ~10⁻⁶ of u a step, in another
+    // place) 0.27 / 0.31 / 0.40 % and 0.32 / 0.36 / 0.37 %. "Fine below coarse" held for one
+    // draw in three of each (θ = 0.1 here).
     let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.4, 0.4, 1.1]);
     let fine = settle::<3>("hydrostatic_3d", 0.025, 3.125e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);
     assert!(coarse.steps >= 10_000 && fine.steps >= 4_800);

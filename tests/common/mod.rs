@@ -72,6 +72,11 @@ pub fn through_tank_walls<const D: usize>(ps: &Particles<D>, lo: &[f64], hi: &[f
     out.len()
 }
 
+/// The number of fluid particles, for the runs that check none was lost or made.
+pub fn fluid_count<const D: usize>(ps: &Particles<D>) -> usize {
+    ps.count_by_kind()[eisph_physics::Kind::Fluid as usize]
+}
+
 /// Whether every particle's state is finite.
 pub fn all_finite<const D: usize>(ps: &Particles<D>) -> bool {
     (0..ps.len())
