@@ -10,8 +10,8 @@
 //! started to collapse.
 //!
 //! Per dimension the group `step_{2d,3d}` times `full_step`, then the stages on the state
-//! it leaves, in the order [`Solver::step`] runs them: `density_predict`, `source_sweep`
-//! (source term and first sweep), `pressure_sweep` (a further sweep), `correct` and
+//! it leaves, in the order [`Solver::step`] runs them: `density_source_sweep` (density,
+//! source term and first sweep), `pressure_sweep` (a further sweep), `correct` and
 //! `neighbours` (migration, sort, cell table, lists, dummy links). Repeating a stage is
 //! idempotent except for the sweeps (further Jacobi iterations) and `correct` (particles
 //! advance on the same lists), which changes nothing in the work done. `full_step` advances the flow by the number of iterations criterion
@@ -92,6 +92,7 @@ fn params(dx: f64, column_height: f64) -> Params {
         shifting: None,
         gradient: Default::default(),
         density_error_diffusion: 0.0,
+        two_pass: false,
         time_step: TimeStepPolicy::Fixed { dt: 0.05 * h / (2.0 * G * column_height).sqrt() },
     }
 }
@@ -188,12 +189,10 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
     let stable = "the benchmarked stages are stable";
     let stages = [
         (
-            "density_predict",
-            timed(&mut group, "density_predict", || time(|| solver.density_predict(&mut Local, g, dt).expect(stable))),
-        ),
-        (
-            "source_sweep",
-            timed(&mut group, "source_sweep", || time(|| solver.source_sweep(&mut Local, g, dt).expect(stable))),
+            "density_source_sweep",
+            timed(&mut group, "density_source_sweep", || {
+                time(|| solver.density_source_sweep(&mut Local, g, dt).expect(stable))
+            }),
         ),
         (
             "pressure_sweep",

@@ -92,7 +92,7 @@ enum Command {
         /// Scene file (TOML).
         scene: PathBuf,
         /// Keys and values to combine, e.g. `dx=0.05,0.025,pressure=eisph,isph,wcsph`
-        /// (keys: dx, h_over_dx, kernel, pressure, sweeps, sweep_tolerance, shifting, shifting_surface, alpha, wall_damping, gradient, density_error_diffusion, beta, tolerance, dt, cfl, dt_max, end_time).
+        /// (keys: dx, h_over_dx, kernel, pressure, sweeps, sweep_tolerance, shifting, shifting_surface, alpha, wall_damping, gradient, density_error_diffusion, passes, beta, tolerance, dt, cfl, dt_max, end_time).
         #[arg(long, required = true)]
         vary: Vec<String>,
         /// Error measure: auto, hydrostatic (pressure against ρ0 g (H − z)), front (front gauge

@@ -335,6 +335,11 @@ pub struct Pressure {
     /// of its neighbours' mean; 0: off.
     #[serde(default)]
     pub density_error_diffusion: f64,
+    /// eisph: neighbour passes of a step at K = 1 (`eisph_physics::fused`): 3 (default:
+    /// density + predict, source term + first sweep, correction) or 2 (density, source term
+    /// and first sweep in one pass, the viscous term in the correction).
+    #[serde(default = "default_passes")]
+    pub passes: u32,
     /// isph: relative residual ‖r‖/‖b‖ at which the solve stops.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
@@ -398,6 +403,10 @@ fn default_sweeps() -> usize {
     1
 }
 
+fn default_passes() -> u32 {
+    3
+}
+
 impl Default for Pressure {
     fn default() -> Self {
         Self {
@@ -416,6 +425,7 @@ impl Default for Pressure {
             shifting_surface: 0.0,
             gradient: PressureGradient::default(),
             density_error_diffusion: 0.0,
+            passes: default_passes(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
             sound_speed_m_s: None,
@@ -771,6 +781,18 @@ impl Scene {
             return Err(invalid(
                 "pressure.density_error_diffusion",
                 "applies to eisph and isph (wcsph has density_diffusion, δ-SPH)",
+            ));
+        }
+        if !(p.passes == 2 || p.passes == 3) {
+            return Err(invalid("pressure.passes", format!("{} is not 2 or 3 (neighbour passes a step)", p.passes)));
+        }
+        if p.passes == 2 && p.solver != PressureSolver::Eisph {
+            return Err(invalid("pressure.passes", "2 applies to solver = \"eisph\" (isph and wcsph take their own)"));
+        }
+        if p.passes == 2 && p.density_error_diffusion > 0.0 {
+            return Err(invalid(
+                "pressure.passes",
+                "2 needs density_error_diffusion = 0 (the diffusion reads the neighbours' ⟨ρ⟩ of the step's first pass)",
             ));
         }
         if !(p.shifting_max_over_dx > 0.0 && p.shifting_max_over_dx <= 0.5) {

@@ -72,6 +72,7 @@ pub fn params(scene: &Scene) -> Params {
         }),
         gradient: p.gradient,
         density_error_diffusion: p.density_error_diffusion,
+        two_pass: p.passes == 2,
         time_step: match scene.time_step {
             TimeStep::Fixed { dt_s } => TimeStepPolicy::Fixed { dt: dt_s },
             TimeStep::Adaptive { cfl, viscous, force, max_s } => {

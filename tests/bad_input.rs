@@ -263,6 +263,20 @@ fn table() -> Vec<Row> {
             &["pressure.density_error_diffusion", "0 … 1"],
             Some("density_error_diffusion ="),
         ),
+        row(
+            DB2,
+            &[("alpha = 2.0e-5", "alpha = 2.0e-5\npasses = 4")],
+            RUN,
+            &["pressure.passes", "2 or 3"],
+            Some("passes ="),
+        ),
+        row(
+            DB2,
+            &[("alpha = 2.0e-5", "alpha = 2.0e-5\npasses = 2\ndensity_error_diffusion = 0.5")],
+            RUN,
+            &["pressure.passes", "density_error_diffusion = 0"],
+            Some("passes ="),
+        ),
         row(DB2, &[("end_time_s = 0.3", "end_time_s = inf")], RUN, &["simulation.end_time_s"], Some("end_time_s =")),
         row(
             DB2,

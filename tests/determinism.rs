@@ -132,6 +132,25 @@ fn shifted_runs_are_bitwise_identical_for_any_ranks_and_threads() {
     contract("2d-shifted", scene, &[(1, None, 2), (3, None, 1), (4, Some(Split { columns: 4, pieces: 1 }), 1)]);
 }
 
+/// The two-pass step (`pressure.passes = 2`, eisph_physics::fused) computes u* of the halo
+/// from the halo's own state and exchanges ⟨ρ⟩ and p in one message: the same bits on any
+/// decomposition, with a second sweep after its first pass and shifting reading the ⟨ρ⟩ it
+/// exchanged. Coarse 2-D (a/20), 2 threads, 3 and 4 ranks.
+#[test]
+fn two_pass_runs_are_bitwise_identical_for_any_ranks_and_threads() {
+    let scene = common::case_with(
+        "dam_break_2d",
+        &[
+            ("simulation.dx_m", "0.0073"),
+            ("simulation.output_interval_s", "1.0"),
+            ("pressure.passes", "2"),
+            ("pressure.sweeps", "2"),
+            ("pressure.shifting", "20.0"),
+        ],
+    );
+    contract("2d-two-pass", scene, &[(1, None, 2), (3, None, 1), (4, Some(Split { columns: 4, pieces: 1 }), 1)]);
+}
+
 /// Sweeps chosen per step by the residual (`sweep_tolerance`) keep the contract: ε is reduced
 /// with `max` before the step decides, so every decomposition sweeps alike. a/20, where the
 /// 200 steps take between 1 and the cap of 32 sweeps (checked, so the choice is tested).

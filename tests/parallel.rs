@@ -91,12 +91,21 @@ fn particle_crossing_a_column_and_a_y_cut_lands_once() {
 /// of the same stage and step (that they run while the messages travel, whatever the
 /// scheduler does, is `physics::solver::tests`). The share of message wait actually hidden
 /// depends on the machine's load and is printed, not asserted.
+///
+/// The three-pass step exchanges ρ and u* after density + predict and p after the first
+/// sweep; the two-pass step (`pressure.passes = 2`) ρ and p after its first pass, in one
+/// message (K = 1).
 #[test]
 fn stages_exchange_after_their_border_blocks_with_interior_tasks_pending() {
-    let out = std::env::temp_dir().join(format!("eisph-overlap-{}", std::process::id()));
+    overlapped_exchanges("3", &["density_predict", "source_sweep"]);
+    overlapped_exchanges("2", &["density_source_sweep"]);
+}
+
+fn overlapped_exchanges(passes: &str, exchanging: &[&str]) {
+    let out = std::env::temp_dir().join(format!("eisph-overlap-{}-{passes}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let trace = out.join("trace.json");
-    let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false")]);
+    let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false"), ("pressure.passes", passes)]);
     let steps = 20;
     let opts = RunOptions {
         out: out.clone(),
@@ -137,9 +146,8 @@ fn stages_exchange_after_their_border_blocks_with_interior_tasks_pending() {
             x["pid"]
         );
     }
-    // ρ and u* after density + predict (one message), p after the first sweep (K = 1)
     for rank in 0..2u64 {
-        for stage in ["density_predict", "source_sweep"] {
+        for stage in exchanging {
             let n = stages.get(&(rank, stage.to_string())).copied().unwrap_or(0);
             assert!(n as u64 >= steps, "rank {rank}: {n} {stage} exchanges in {steps} steps: {stages:?}");
         }
@@ -224,6 +232,17 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
         self.inner.exchange_density_velocity(rho_border, vel_border, rho_halo, vel_halo)?;
         self.deliver_after_interior("density_predict", entered)
     }
+    fn exchange_density_pressure(
+        &mut self,
+        rho_border: &[f64],
+        p_border: &[f64],
+        rho_halo: &mut [f64],
+        p_halo: &mut [f64],
+    ) -> Result<(), ExchangeError> {
+        let entered = Instant::now();
+        self.inner.exchange_density_pressure(rho_border, p_border, rho_halo, p_halo)?;
+        self.deliver_after_interior("density_source_sweep", entered)
+    }
     fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
         self.inner.max(values)
     }
@@ -237,10 +256,16 @@ impl<const D: usize, E: Exchange<D>> Exchange<D> for SlowNetwork<'_, E> {
 
 /// In the trace of a 2-rank run (one worker thread each) over a network slower than an
 /// interior task, every stage exchange overlaps an interior task of its stage, rank and
-/// step in the recorded task times.
+/// step in the recorded task times: two exchanges a step in the three-pass step, one in the
+/// two-pass step.
 #[test]
 fn interior_tasks_run_while_halo_messages_are_in_flight() {
-    let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false")]);
+    hidden_exchanges("3", 2);
+    hidden_exchanges("2", 1);
+}
+
+fn hidden_exchanges(passes: &str, per_step: u64) {
+    let scene = common::case_with("hydrostatic_2d", &[("simulation.snapshots", "false"), ("pressure.passes", passes)]);
     let steps = 10;
     let built = setup::build::<2>(&scene).expect("setup");
     let (params, all, domain) = (built.params, built.particles, built.domain);
@@ -279,7 +304,7 @@ fn interior_tasks_run_while_halo_messages_are_in_flight() {
     .collect();
     let stage_exchanges: Vec<&Event> =
         events.iter().filter(|e| e.category == "exchange" && e.name != "neighbours").collect();
-    assert_eq!(stage_exchanges.len() as u64, 2 * 2 * steps, "two exchanges per step and rank");
+    assert_eq!(stage_exchanges.len() as u64, per_step * 2 * steps, "{per_step} exchange(s) per step and rank");
     for x in &stage_exchanges {
         let (a, b) = (x.start_us, x.start_us + x.duration_us);
         let hidden = events.iter().any(|t| {

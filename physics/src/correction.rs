@@ -125,6 +125,9 @@ pub fn pressure_acceleration<const D: usize>(
             Some(grad_p) => grad_p * (-1.0 / c.rho0),
             None => -grad,
         };
+        if c.viscosity_in_correction {
+            acc += viscous_acceleration(c, &mut pairs, js, vel_star, i);
+        }
         let norm = towards_boundary.norm();
         if nearest_wall.0.is_finite() && norm > 0.0 {
             let n = towards_boundary * (-1.0 / norm);
@@ -144,6 +147,25 @@ pub fn pressure_acceleration<const D: usize>(
         vel_out[li] = u;
         accel2_out[li] = a.norm2();
     }
+}
+
+/// ⟨ν∇²u*⟩_i = −ν Σ_j a_ij (u*_i − u*_j) over the loaded pairs (the two-pass step,
+/// [`crate::fused`]; Morris et al. 1997 as the three-pass predictor has it).
+#[inline]
+fn viscous_acceleration<const D: usize>(
+    c: &Constants,
+    pairs: &mut Pairs<D>,
+    js: &[u32],
+    vel_star: &[Vector<D>],
+    i: usize,
+) -> Vector<D> {
+    pairs.weigh(|r2, f| c.nu * c.laplacian_weight(r2, f));
+    let ui = vel_star[i];
+    let mut visc = Vector::ZERO;
+    for (&j, &nu_a) in js.iter().zip(&pairs.a) {
+        visc -= (ui - vel_star[j as usize]) * nu_a;
+    }
+    visc
 }
 
 /// ∇p_i = M_i⁻¹ Σ_j V (p_j − p_i) ∇W_ij over the loaded pairs, or none where det M_i <

@@ -16,6 +16,7 @@ pub enum Field {
     Pressure,
     IsphRows,
     Krylov,
+    DensityAndPressure,
 }
 
 /// What a halo field is: its name, message tag and contents.
@@ -29,7 +30,7 @@ pub struct FieldInfo {
 }
 
 /// The halo fields, in [`Field`] order.
-pub const FIELDS: [FieldInfo; 4] = [
+pub const FIELDS: [FieldInfo; 5] = [
     FieldInfo {
         field: Field::DensityAndVelocity,
         name: "rho, u*",
@@ -53,6 +54,12 @@ pub const FIELDS: [FieldInfo; 4] = [
         name: "krylov",
         tag: 6,
         carries: "ISPH: the BiCGStab vector the operator is applied to (x, p̂, ŝ)",
+    },
+    FieldInfo {
+        field: Field::DensityAndPressure,
+        name: "rho, p",
+        tag: 7,
+        carries: "⟨ρ⟩ and the first sweep's p after the two-pass step's density + source + sweep (read by the next sweep and the correction)",
     },
 ];
 
@@ -92,6 +99,15 @@ pub trait Exchange<const D: usize> {
         rho_halo: &mut [f64],
         vel_halo: &mut [Vector<D>],
     ) -> Result<(), ExchangeError>;
+    /// ⟨ρ⟩ and p together, in one message per neighbour (the two-pass step's first pass,
+    /// [`crate::fused`]).
+    fn exchange_density_pressure(
+        &mut self,
+        rho_border: &[f64],
+        p_border: &[f64],
+        rho_halo: &mut [f64],
+        p_halo: &mut [f64],
+    ) -> Result<(), ExchangeError>;
     /// Element-wise maximum over all subdomains (order independent, so deterministic).
     fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError>;
     /// Element-wise sum over all subdomains in rank order (diagnostics only).
@@ -125,6 +141,15 @@ impl<const D: usize> Exchange<D> for Local {
         _: &[Vector<D>],
         _: &mut [f64],
         _: &mut [Vector<D>],
+    ) -> Result<(), ExchangeError> {
+        Ok(())
+    }
+    fn exchange_density_pressure(
+        &mut self,
+        _: &[f64],
+        _: &[f64],
+        _: &mut [f64],
+        _: &mut [f64],
     ) -> Result<(), ExchangeError> {
         Ok(())
     }

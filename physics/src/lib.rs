@@ -13,6 +13,7 @@ pub mod correction;
 mod density_error;
 pub mod error;
 pub mod exchange;
+pub mod fused;
 pub mod geometry;
 pub mod inflow;
 pub mod isph;

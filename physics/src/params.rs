@@ -80,6 +80,10 @@ pub struct Params {
     /// δ of the density error's diffusion in the source term ([`crate::stages`]; 0: off).
     #[serde(default)]
     pub density_error_diffusion: f64,
+    /// EISPH without density-error diffusion: the two-pass step ([`crate::fused`]; the
+    /// viscous term moves from the predictor to the correction).
+    #[serde(default)]
+    pub two_pass: bool,
     pub time_step: TimeStepPolicy,
 }
 
@@ -110,6 +114,7 @@ impl Params {
             shifting: None,
             gradient: PressureGradient::Symmetric,
             density_error_diffusion: 0.0,
+            two_pass: false,
             time_step: TimeStepPolicy::Fixed { dt: 1e-3 },
         }
     }
@@ -154,6 +159,9 @@ impl Params {
             shifting: self.shifting.map(|s| ShiftConstants::new(&s, &kernel, self.dx, dim, self.rho0)),
             gradient: self.gradient,
             density_error_diffusion: self.density_error_diffusion,
+            viscosity_in_correction: self.two_pass
+                && self.pressure == PressureModel::Eisph
+                && self.density_error_diffusion == 0.0,
         }
     }
 

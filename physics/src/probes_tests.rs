@@ -29,6 +29,7 @@ fn constants(d: usize) -> Constants {
         shifting: None,
         gradient: Default::default(),
         density_error_diffusion: 0.0,
+        viscosity_in_correction: false,
     }
 }
 

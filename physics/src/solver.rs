@@ -4,11 +4,13 @@
 //! neighbours → density + predict → source term + first sweep → more sweeps → correct
 //! ```
 //!
-//! Each stage runs as a task graph of the runtime ([`eisph_runtime::stage`]): its border
-//! blocks, then their exchange with the neighbours (ρ and u* after density + predict, p
-//! after each sweep; the fields of [`crate::exchange::FIELDS`]) while the interior blocks
-//! run; migration comes with the neighbour search at the end of the step. ISPH replaces
-//! the sweeps by a solve ([`crate::isph`]), WCSPH the whole step ([`crate::wcsph`]).
+//! (`passes = 2`, [`crate::fused`]: density, source term and first sweep in one pass, the
+//! viscous term in the correction). Each stage runs as a task graph of the runtime
+//! ([`eisph_runtime::stage`]): its border blocks, then their exchange with the neighbours
+//! (ρ and p after the first pass, or ρ and u* after density + predict; p after each sweep;
+//! [`crate::exchange::FIELDS`]) while the interior blocks run; migration comes with the
+//! neighbour search at the end of the step. ISPH replaces the sweeps by a solve
+//! ([`crate::isph`]), WCSPH the whole step ([`crate::wcsph`]).
 
 use crate::correction;
 use crate::error::{ExchangeError, SolverError};
@@ -22,7 +24,7 @@ use crate::particles::{Kind, Particles};
 use crate::piston::MovingWalls;
 use crate::stages::{self, Constants};
 use crate::subdomain::Subdomain;
-use crate::sweeps::{self, SweepCount, SweepPolicy};
+use crate::sweeps::{self, SweepCount, SweepPolicy, largest_change};
 use crate::vector::Vector;
 use eisph_runtime::stage::{HaloFill, Recorder, Stage};
 use rayon::ThreadPool;
@@ -167,11 +169,6 @@ pub struct Solver<const D: usize> {
     /// Wall time of the neighbour searches so far: migration, halo rebuild, sort and lists,
     /// waits included [s].
     pub(crate) neighbour_seconds: f64,
-}
-
-/// max_i |new_i − old_i| over `old`'s entries.
-fn largest_change(old: &[f64], new: &[f64]) -> f64 {
-    old.iter().zip(new).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max)
 }
 
 impl<const D: usize> Solver<D> {
@@ -360,20 +357,23 @@ impl<const D: usize> Solver<D> {
         self.step_with(&mut Local)
     }
 
-    /// Advances one time step, talking to the other subdomains through `ex`:
-    /// density + predict → source term + first sweep → more sweeps ([`crate::sweeps`]:
-    /// K − 1, or until the residual is small) → correct →
-    /// neighbours. The neighbour search belongs to the next step; doing it at the end
-    /// leaves the cells of the new positions ready for probes.
+    /// Advances one time step, talking to the other subdomains through `ex`: density +
+    /// predict → source term + first sweep (or the two-pass step's one pass) → more sweeps
+    /// ([`crate::sweeps`]) → correct → neighbours. The neighbour search belongs to the next
+    /// step; doing it at the end leaves the cells of the new positions ready for probes.
     pub fn step_with(&mut self, ex: &mut dyn Exchange<D>) -> Result<StepStats, SolverError> {
         assert!(!self.sub.lists_released(), "a step needs neighbour lists: neighbours() first");
         let dt = self.dt_next;
         let g = Vector::<D>::vertical(-self.params.gravity_at(self.time));
         let (mut stats, unstable) = match self.params.pressure {
             PressureModel::Eisph => {
-                self.density_predict(ex, g, dt)?;
-                self.prescribe_wall_velocity(dt);
-                self.source_sweep(ex, g, dt)?;
+                if self.consts.viscosity_in_correction {
+                    self.density_source_sweep(ex, g, dt)?; // the two-pass step
+                } else {
+                    self.density_predict(ex, g, dt)?;
+                    self.prescribe_wall_velocity(dt);
+                    self.source_sweep(ex, g, dt)?;
+                }
                 let (policy, mut done) = (SweepPolicy::of(&self.params), 1);
                 let n = self.sub.n_owned();
                 while policy
@@ -450,7 +450,7 @@ impl<const D: usize> Solver<D> {
     /// u*_w of moving wall and dummy particles, owned and halo: their velocity U(t + Δt) at
     /// the end of the step (the predictor gave every wall u* = 0). The stages then read the
     /// wall's acceleration over the step as (u*_w − u_w)/Δt ([`stages`]).
-    fn prescribe_wall_velocity(&mut self, dt: f64) {
+    pub(crate) fn prescribe_wall_velocity(&mut self, dt: f64) {
         let t = self.time + dt;
         let ps = &self.sub.particles;
         for m in &self.moving {

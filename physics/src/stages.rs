@@ -53,7 +53,10 @@
 //! One neighbour pass serves two stages where the data allow: density with predict (u*
 //! needs no ⟨ρ⟩ of the neighbours once Morris uses ρ0), and the source term with the
 //! first sweep (the sweep reads B_i of its own particle only). A step with K = 1 makes
-//! three passes: density + predict, source + sweep, correction.
+//! three passes here: density + predict, source + sweep, correction. EISPH with
+//! `passes = 2` (and no density-error diffusion, which reads the neighbours' ⟨ρ⟩ in the
+//! source term) takes two ([`crate::fused`]: the viscous term moves to the correction, so
+//! density, source term and first sweep share a pass).
 
 use crate::density_error::DensityError;
 use crate::kernel::Kernel;
@@ -123,6 +126,9 @@ pub struct Constants {
     pub gradient: PressureGradient,
     /// δ of the density error's diffusion in the source term ([`source_sweep`]; 0: off).
     pub density_error_diffusion: f64,
+    /// The two-pass step ([`crate::fused`], `passes = 2`): u* without the viscous term,
+    /// which the correction adds (EISPH without density-error diffusion).
+    pub viscosity_in_correction: bool,
 }
 
 impl Constants {
@@ -228,7 +234,7 @@ pub fn density_predict<const D: usize>(
 /// The pressure of dummy `i` from its wall particle's pressure of the previous sweep, with
 /// `g` the gravity less the dummy's acceleration.
 #[inline]
-fn dummy_pressure<const D: usize>(
+pub(crate) fn dummy_pressure<const D: usize>(
     c: &Constants,
     pos: &[Vector<D>],
     p: &[f64],
@@ -251,7 +257,7 @@ pub struct WallMotion<'a, const D: usize> {
 impl<const D: usize> WallMotion<'_, D> {
     /// a_w = (u*_w − u_w)/Δt of boundary particle `w`.
     #[inline]
-    fn acc(&self, w: usize) -> Vector<D> {
+    pub(crate) fn acc(&self, w: usize) -> Vector<D> {
         (self.vel_star[w] - self.vel[w]) * (1.0 / self.dt)
     }
 }
@@ -285,7 +291,7 @@ pub fn mirror_acceleration<const D: usize>(
 /// sum, from the boundary neighbours) and the extrapolation (from the water neighbours).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn extrapolated_wall_pressure<const D: usize>(
+pub(crate) fn extrapolated_wall_pressure<const D: usize>(
     c: &Constants,
     (js, pairs): (&[u32], &mut Pairs<D>),
     iw: usize,
@@ -326,20 +332,20 @@ fn away_from<const D: usize>(pairs: impl Iterator<Item = (Vector<D>, f64)>) -> V
 
 /// One Jacobi update from the neighbour sums [O17 eq. 6].
 #[inline]
-fn jacobi<const D: usize>(c: &Constants, sums: &RowSums<D>, source: f64, wet: bool) -> f64 {
+pub(crate) fn jacobi<const D: usize>(c: &Constants, sums: &RowSums<D>, source: f64, wet: bool) -> f64 {
     let denominator = sums.a.max(c.a0) - sums.mirror.a;
     if wet && denominator > 0.0 { c.clamp((sums.ap - source) / denominator) } else { 0.0 }
 }
 
 /// The neighbour sums of one row of the pressure equation.
 #[derive(Clone, Copy)]
-struct RowSums<const D: usize> {
+pub(crate) struct RowSums<const D: usize> {
     /// Σ_j a_ij over every neighbour (the ghost surface compares it with A0).
-    a: f64,
+    pub(crate) a: f64,
     /// Σ_j a_ij p̃_j.
-    ap: f64,
+    pub(crate) ap: f64,
     /// The boundary neighbours that mirror particle i.
-    mirror: MirrorSums<D>,
+    pub(crate) mirror: MirrorSums<D>,
 }
 
 /// Sums over the boundary neighbours b that mirror particle i. With extrapolated walls a
@@ -352,7 +358,7 @@ struct RowSums<const D: usize> {
 /// Out of line: with one `add` for both kinds Σ a p stayed in memory, a store and a load
 /// per pair on the source term's critical path.
 #[derive(Clone, Copy)]
-struct MirrorSums<const D: usize> {
+pub(crate) struct MirrorSums<const D: usize> {
     /// Σ_b a_ib, Σ_b a_ib (x_b − x_i), and Σ_b ∇W_ib (towards the wall).
     a: f64,
     offset: Vector<D>,
@@ -362,14 +368,14 @@ struct MirrorSums<const D: usize> {
 }
 
 impl<const D: usize> MirrorSums<D> {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         let zero = Vector::ZERO;
         Self { a: 0.0, offset: zero, towards_wall: zero, motion: [zero; 2] }
     }
 
     /// Adds boundary neighbour b of row i: a_ib, r = x_i − x_b, F(|r|), u*_b and a_b.
     #[inline(never)]
-    fn add(&mut self, a: f64, r: Vector<D>, f: f64, (u_b, a_b): (Vector<D>, Vector<D>)) {
+    pub(crate) fn add(&mut self, a: f64, r: Vector<D>, f: f64, (u_b, a_b): (Vector<D>, Vector<D>)) {
         self.a += a;
         self.offset -= r * a;
         self.towards_wall += r * f;
@@ -381,7 +387,7 @@ impl<const D: usize> MirrorSums<D> {
 impl<const D: usize> RowSums<D> {
     /// Adds the mirrored neighbours' ρ0 a_i·Σ_b a_ib (x_b − x_i) for a particle at `u_star`.
     #[inline]
-    fn finish(&mut self, c: &Constants, u_star: Vector<D>, g: Vector<D>, dt: f64) {
+    pub(crate) fn finish(&mut self, c: &Constants, u_star: Vector<D>, g: Vector<D>, dt: f64) {
         let m = &self.mirror;
         if m.a > 0.0 {
             let n = m.towards_wall.norm();
@@ -394,7 +400,7 @@ impl<const D: usize> RowSums<D> {
 
 /// The source term from the divergence [A12 eq. 5].
 #[inline]
-fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
+pub(crate) fn source_of(c: &Constants, div: f64, rho: f64, dt: f64) -> f64 {
     source_with_error(c, div, rho, c.rho0 - rho, dt)
 }
 

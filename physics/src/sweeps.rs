@@ -115,6 +115,11 @@ pub fn global_residual<const D: usize>(ex: &mut dyn Exchange<D>, change: f64, p:
     Ok(relative_residual(r[0], r[1]))
 }
 
+/// max_i |new_i − old_i| over `old`'s entries [Pa].
+pub fn largest_change(old: &[f64], new: &[f64]) -> f64 {
+    old.iter().zip(new).map(|(a, b)| (b - a).abs()).fold(0.0, f64::max)
+}
+
 /// max |p| [Pa].
 pub fn largest(p: &[f64]) -> f64 {
     p.iter().fold(0.0, |m, p| m.max(p.abs()))

@@ -712,6 +712,11 @@ fn wall_guard_stops_fluid_at_the_wall_face() {
 
 /// A 2-D dam break: a 0.4 m × 0.4 m column at the left of a 1.6 m tank, two sweeps a step.
 fn dam_break_solver() -> Solver<2> {
+    dam_break_solver_with(|_| {})
+}
+
+/// [`dam_break_solver`] with its parameters changed by `change`.
+fn dam_break_solver_with(change: impl FnOnce(&mut Params)) -> Solver<2> {
     let dx = 0.01;
     let mut p = params(KernelKind::WendlandC2, 1.4, true);
     p.dx = dx;
@@ -719,6 +724,7 @@ fn dam_break_solver() -> Solver<2> {
     p.alpha = 2e-4;
     p.sweeps = 2;
     p.ghost_surface = true;
+    change(&mut p);
     let layers = wall_layers(p.kernel(2).support(), dx);
     let mut builder = Builder::<2>::new(dx, layers);
     builder.fluid_block(&Aabb { min: Vector::ZERO, max: Vector([0.4, 0.4]) }, &[]).unwrap();
@@ -739,6 +745,25 @@ fn dam_break(parallel: bool, block_size: usize) -> (State, f64) {
     }
     assert!(s.sub.blocks().len() >= 2 || block_size > s.sub.n_owned(), "the run must be split into blocks");
     (state_by_id(s.particles()), speed)
+}
+
+/// The two-pass step (eisph_physics::fused) differs from the three-pass one only in where
+/// the viscous term sits: without viscosity the two are the same bits over 60 steps of a
+/// collapsing column (K = 2, so a sweep follows the merged pass), and with it they differ.
+#[test]
+fn the_two_pass_step_is_the_three_pass_step_without_viscosity() {
+    let run = |two_pass: bool, nu: f64| {
+        let mut s = dam_break_solver_with(|p| {
+            p.two_pass = two_pass;
+            p.nu = nu;
+        });
+        for _ in 0..60 {
+            s.step().expect("stable");
+        }
+        state_by_id(s.particles())
+    };
+    assert!(run(false, 0.0) == run(true, 0.0), "two passes against three without viscosity");
+    assert!(run(false, 1e-3) != run(true, 1e-3), "the viscous term's place should change the bits");
 }
 
 /// The run's wrap-up frees the lists and the step's scratch; `neighbours` makes them again,

@@ -453,6 +453,27 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         )
     }
 
+    fn exchange_density_pressure(
+        &mut self,
+        rho_border: &[f64],
+        p_border: &[f64],
+        rho_halo: &mut [f64],
+        p_halo: &mut [f64],
+    ) -> Result<(), ExchangeError> {
+        self.exchange_with(
+            Field::DensityAndPressure,
+            |list, out| {
+                pack_values(rho_border, list, out);
+                pack_values(p_border, list, out);
+            },
+            |bytes, map| {
+                let split = (map.len() * f64::SIZE).min(bytes.len());
+                unpack_values(&bytes[..split], rho_halo, map)?;
+                unpack_values(&bytes[split..], p_halo, map)
+            },
+        )
+    }
+
     fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
         self.comm.max(values).map_err(comm_error)
     }

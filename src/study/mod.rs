@@ -176,7 +176,7 @@ enum ValueKind {
     Text,
 }
 
-const KEYS: [Key; 18] = [
+const KEYS: [Key; 19] = [
     Key { name: "dx", table: "simulation", field: "dx_m", kind: ValueKind::Float },
     Key { name: "h_over_dx", table: "simulation", field: "h_over_dx", kind: ValueKind::Float },
     Key { name: "kernel", table: "simulation", field: "kernel", kind: ValueKind::Text },
@@ -194,6 +194,7 @@ const KEYS: [Key; 18] = [
         field: "density_error_diffusion",
         kind: ValueKind::Float,
     },
+    Key { name: "passes", table: "pressure", field: "passes", kind: ValueKind::Int },
     Key { name: "beta", table: "pressure", field: "beta", kind: ValueKind::Float },
     Key { name: "tolerance", table: "pressure", field: "tolerance", kind: ValueKind::Float },
     Key { name: "dt", table: "time_step", field: "dt_s", kind: ValueKind::Float },

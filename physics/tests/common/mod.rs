@@ -39,6 +39,7 @@ pub fn params(kernel: KernelKind, h_over_dx: f64, normalise: bool) -> Params {
         shifting: None,
         gradient: Default::default(),
         density_error_diffusion: 0.0,
+        two_pass: false,
         time_step: TimeStepPolicy::Fixed { dt: 5e-4 },
     }
 }
