@@ -23,8 +23,8 @@
 //! (the Morris form of the three-pass predictor with a_ij the sweep's Laplacian weight; for
 //! two fluid particles u*_i − u*_j = u_i − u_j up to rounding). What the projection no longer
 //! sees is the divergence of the viscous increment, Δt ν ∇·∇²u = Δt ν ∇²(∇·u), which the
-//! previous step's projection has made small: at the ν of water it is ~10⁻⁶ of the source
-//! term. K > 1 sweeps follow as in the three-pass step.
+//! previous step's projection has made small. K > 1 sweeps follow as in the three-pass
+//! step.
 //!
 //! Without viscosity the two steps are the same bits (`physics/tests/stages.rs`). With it
 //! they are different draws of the same flows, and not always alike in the mean: on
