@@ -10,12 +10,14 @@
 //! started to collapse.
 //!
 //! Per dimension the group `step_{2d,3d}` times `full_step`, then the stages on the state
-//! it leaves, in the order [`Solver::step`] runs them: `density_source_sweep` (density,
-//! source term and first sweep), `pressure_sweep` (a further sweep), `correct` and
+//! it leaves, in the order [`Solver::step`] runs them: `density_predict`, `source_sweep`
+//! (source term and first sweep), `pressure_sweep` (a further sweep), `correct` and
 //! `neighbours` (migration, sort, cell table, lists, dummy links). Repeating a stage is
 //! idempotent except for the sweeps (further Jacobi iterations) and `correct` (particles
 //! advance on the same lists), which changes nothing in the work done. `full_step` advances the flow by the number of iterations criterion
-//! runs. A summary line gives the medians and µs per particle per step.
+//! runs. A summary line gives the medians and µs per particle per step. Last,
+//! `density_source_sweep` times the pass that `passes = 2` makes in place of the first two
+//! ([`eisph_physics::fused`]), on its own line.
 //!
 //! Run with `cargo bench --bench step`; the pool size is `RAYON_NUM_THREADS`.
 
@@ -189,10 +191,12 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
     let stable = "the benchmarked stages are stable";
     let stages = [
         (
-            "density_source_sweep",
-            timed(&mut group, "density_source_sweep", || {
-                time(|| solver.density_source_sweep(&mut Local, g, dt).expect(stable))
-            }),
+            "density_predict",
+            timed(&mut group, "density_predict", || time(|| solver.density_predict(&mut Local, g, dt).expect(stable))),
+        ),
+        (
+            "source_sweep",
+            timed(&mut group, "source_sweep", || time(|| solver.source_sweep(&mut Local, g, dt).expect(stable))),
         ),
         (
             "pressure_sweep",
@@ -208,7 +212,14 @@ fn bench_scene<const D: usize>(c: &mut Criterion, scene: &Scene<D>) {
         ),
         ("neighbours", timed(&mut group, "neighbours", || time(|| solver.neighbours(&mut Local).expect(stable)))),
     ];
+    // not in the sum: what `passes = 2` runs in place of density_predict and source_sweep
+    let merged = timed(&mut group, "density_source_sweep", || {
+        time(|| solver.density_source_sweep(&mut Local, g, dt).expect(stable))
+    });
     group.finish();
+    if let Some(m) = merged {
+        eprintln!("step {}: the two-pass step's first pass {:.2} ms", scene.label, 1e3 * m.seconds);
+    }
 
     if let Some(step) = full {
         let stage_list: Vec<String> =

@@ -175,9 +175,9 @@ struct SensorBounds {
 /// [`marrone_pressure_sensors_against_de_courcy`]): RMS [ρgH], correlation, first peak
 /// against De Courcy's and its delay [t√(g/H)].
 ///
-/// From 18 draws at H/dx = 40 (2026-12-21; this solver and the one of branch `fused-pass` (e11ab51, not kept; README),
-/// whose EISPH step differs in where the viscous term enters, ~10⁻⁶ of u a step for water —
-/// each with θ = 0.1 (1 + k 10⁻⁶), k = −4 … 4; `eisph study cases/dam_break_2d_marrone.toml --error
+/// From 18 draws at H/dx = 40 (2026-12-21; this solver and the one of branch `fused-pass`
+/// (e11ab51, not kept; now `pressure.passes = 2`, README), whose EISPH step differs in where
+/// the viscous term enters — each with θ = 0.1 (1 + k 10⁻⁶), k = −4 … 4; `eisph study cases/dam_break_2d_marrone.toml --error
 /// pressure --window 2.5,7 --vary wall_damping=…`): the RMS and correlation bounds are
 /// the worst single draw of the 18, the peak bounds cover both solvers' medians of the
 /// test's three draws:

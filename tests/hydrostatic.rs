@@ -104,8 +104,8 @@ fn hydrostatic_3d_two_resolutions() {
     // fine run: the still water's slow currents make the final error a draw. Three draws
     // each, θ = 0.1 (1 + k 10⁻⁶), k = −1, 0, 1 (2026-12-21, `eisph study` on this column):
     // coarse 0.29 / 0.34 / 0.43 % and fine 0.35 / 0.36 / 0.36 %; with the step of branch
-    // `fused-pass` (e11ab51, not kept; the viscous term, ~10⁻⁶ of u a step, in another
-    // place) 0.27 / 0.31 / 0.40 % and 0.32 / 0.36 / 0.37 %. "Fine below coarse" held for one
+    // `fused-pass` (e11ab51, not kept; now `pressure.passes = 2`: the viscous term in
+    // another place) 0.27 / 0.31 / 0.40 % and 0.32 / 0.36 / 0.37 %. "Fine below coarse" held for one
     // draw in three of each (θ = 0.1 here).
     let coarse = settle::<3>("hydrostatic_3d", 0.05, 3.125e-4, 3.125, 1.0, &[0.4, 0.4, 1.1]);
     let fine = settle::<3>("hydrostatic_3d", 0.025, 3.125e-4, 1.5, 1.0, &[0.4, 0.4, 1.1]);

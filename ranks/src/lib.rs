@@ -375,6 +375,28 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
         Ok(())
     }
 
+    /// ⟨ρ⟩ and a second field of the border in one message per neighbour (ρ's values
+    /// first), into the halo's.
+    fn exchange_density_and<T: Codec>(
+        &mut self,
+        field: Field,
+        (rho_border, other_border): (&[f64], &[T]),
+        (rho_halo, other_halo): (&mut [f64], &mut [T]),
+    ) -> Result<(), ExchangeError> {
+        self.exchange_with(
+            field,
+            |list, out| {
+                pack_values(rho_border, list, out);
+                pack_values(other_border, list, out);
+            },
+            |bytes, map| {
+                let split = (map.len() * f64::SIZE).min(bytes.len());
+                unpack_values(&bytes[..split], rho_halo, map)?;
+                unpack_values(&bytes[split..], other_halo, map)
+            },
+        )
+    }
+
     /// Sends `pack(list)` to each neighbour and hands each reply to `unpack(bytes, map)`.
     fn exchange_with(
         &mut self,
@@ -439,18 +461,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         rho_halo: &mut [f64],
         vel_halo: &mut [Vector<D>],
     ) -> Result<(), ExchangeError> {
-        self.exchange_with(
-            Field::DensityAndVelocity,
-            |list, out| {
-                pack_values(rho_border, list, out);
-                pack_values(vel_border, list, out);
-            },
-            |bytes, map| {
-                let split = (map.len() * f64::SIZE).min(bytes.len());
-                unpack_values(&bytes[..split], rho_halo, map)?;
-                unpack_values(&bytes[split..], vel_halo, map)
-            },
-        )
+        self.exchange_density_and(Field::DensityAndVelocity, (rho_border, vel_border), (rho_halo, vel_halo))
     }
 
     fn exchange_density_pressure(
@@ -460,18 +471,7 @@ impl<C: Comm + ?Sized, const D: usize> Exchange<D> for Decomposed<'_, C, D> {
         rho_halo: &mut [f64],
         p_halo: &mut [f64],
     ) -> Result<(), ExchangeError> {
-        self.exchange_with(
-            Field::DensityAndPressure,
-            |list, out| {
-                pack_values(rho_border, list, out);
-                pack_values(p_border, list, out);
-            },
-            |bytes, map| {
-                let split = (map.len() * f64::SIZE).min(bytes.len());
-                unpack_values(&bytes[..split], rho_halo, map)?;
-                unpack_values(&bytes[split..], p_halo, map)
-            },
-        )
+        self.exchange_density_and(Field::DensityAndPressure, (rho_border, p_border), (rho_halo, p_halo))
     }
 
     fn max(&mut self, values: &mut [f64]) -> Result<(), ExchangeError> {
