@@ -8,7 +8,10 @@
 //!   H/dx = 400: front x/H at t √(g/H) = 1 and 2 within 3 % at H/dx = 40, closer at 80; the
 //!   far-wall pressure sensors against De Courcy et al. (2024): RMS, correlation and the
 //!   first peak's value and time, the medians of three draws of the chaotic impact, each
-//!   bound from the engine's spread over 18 draws (see [`sensor_bounds`]).
+//!   bound from the engine's spread over 18 draws (see [`sensor_bounds`]); the median
+//!   draw's worst sensor below the worst of the better of TrixiParticles' own WCSPH and
+//!   EDAC runs at the same H/dx = 40, measured with the same metric, whose runs at 40, 80
+//!   and 400 the metric must see converge.
 
 mod common;
 
@@ -291,6 +294,62 @@ fn de_courcy(name: &str) -> Vec<(f64, f64)> {
     reference::read_csv_columns(&file, "time", name).expect("reference")
 }
 
+/// TrixiParticles.jl's own runs of this case (`cases/reference/validation_reference_{model}_{res}.json`:
+/// WCSPH with δ-SPH density diffusion and Monaghan viscosity, or EDAC, at H/dx = `res`):
+/// sensor `name` as p/(ρ g H) against t √(g/H).
+fn trixi_sensor(model: &str, res: usize, name: &str) -> Vec<(f64, f64)> {
+    let h = 0.6;
+    let (rho_g_h, t_scale) = (1000.0 * 9.81 * h, (9.81f64 / h).sqrt());
+    let file = reference(&format!("validation_reference_{model}_{res}.json"));
+    let series = reference::read_trixi_series(&file, &format!("pressure_{name}_fluid_1")).expect("reference");
+    series.into_iter().map(|(t, p)| (t * t_scale, p / rho_g_h)).collect()
+}
+
+/// The largest of the four sensors' RMS against De Courcy over 2.5 ≤ t√(g/H) ≤ 7, and
+/// each sensor's line ([`figures_failures`]'s), for `draw`'s series in [`SENSORS`] order.
+fn worst_rms(draw: &[Vec<(f64, f64)>]) -> (f64, Vec<String>) {
+    let figures: Vec<(String, f64)> = SENSORS
+        .iter()
+        .zip(draw)
+        .map(|((name, _), series)| {
+            let f = sensor_figures(series, &de_courcy(name));
+            (figures_failures(name, &f).0, f.whole.rms)
+        })
+        .collect();
+    (figures.iter().map(|f| f.1).fold(0.0, f64::max), figures.into_iter().map(|f| f.0).collect())
+}
+
+/// The worst sensor's RMS of TrixiParticles' WCSPH and EDAC runs at H/dx = 40, the
+/// engine's resolution in [`marrone_pressure_sensors_against_de_courcy`].
+fn peers_worst_rms_at_40() -> [(&'static str, f64); 2] {
+    ["wcsph", "edac"].map(|model| {
+        let draw: Vec<_> = SENSORS.iter().map(|(name, _)| trixi_sensor(model, 40, name)).collect();
+        (model, worst_rms(&draw).0)
+    })
+}
+
+/// The metric sees a converging code converge: the worst sensor's RMS of each of
+/// TrixiParticles' models falls from H/dx = 40 to 80, and EDAC's on to 400 (its WCSPH run
+/// at 400 is the front's reference). Measured (2026-12-22), P1 / P2 / P3 / P4: WCSPH 0.232 /
+/// 0.188 / 0.141 / 0.103 at 40, 0.163 / 0.137 / 0.117 / 0.096 at 80, 0.109 / 0.092 / 0.081 /
+/// 0.075 at 400; EDAC 0.211 / 0.181 / 0.161 / 0.145, 0.131 / 0.118 / 0.110 / 0.108, 0.057 /
+/// 0.045 / 0.047 / 0.045. Only EDAC at H/dx = 400 meets the 0.10 on every sensor.
+#[test]
+fn a_peer_s_runs_of_the_case_converge_on_de_courcy() {
+    for (model, resolutions) in [("wcsph", &[40, 80, 400][..]), ("edac", &[40, 80, 400][..])] {
+        let mut last = f64::INFINITY;
+        for &res in resolutions {
+            let draw: Vec<_> = SENSORS.iter().map(|(name, _)| trixi_sensor(model, res, name)).collect();
+            let (worst, lines) = worst_rms(&draw);
+            for line in lines {
+                println!("TrixiParticles {model} H/dx = {res}: {line}");
+            }
+            assert!(worst < last, "{model}: worst sensor RMS {worst:.3} at H/dx = {res}, {last:.3} coarser");
+            last = worst;
+        }
+    }
+}
+
 /// The far-wall sensors of one Marrone run (H/dx = 40) with θ = `wall_damping`, sampled
 /// every 0.01 in t√(g/H) to 7, after checking that the fluid stayed finite and in the tank.
 fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
@@ -343,6 +402,18 @@ fn marrone_pressure_sensors_against_de_courcy() {
         let (line, failures) = median_failures(name, &figures);
         println!("{line}");
         failed.extend(failures.into_iter().map(|f| format!("{name}: {f}")));
+    }
+    // against a peer at the same resolution: the median draw's worst sensor below the
+    // better of TrixiParticles' WCSPH and EDAC runs' worst (0.232 and 0.211; this solver's
+    // 0.150 ± 0.022 over nine draws)
+    let mut worst: Vec<f64> = draws.iter().map(|d| worst_rms(d).0).collect();
+    worst.sort_by(f64::total_cmp);
+    let peers = peers_worst_rms_at_40();
+    let best_peer = peers.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let median = worst[worst.len() / 2];
+    println!("worst sensor's RMS, median of {}: {median:.3}; TrixiParticles at H/dx = 40: {peers:?}", worst.len());
+    if median >= best_peer {
+        failed.push(format!("worst sensor's RMS {median:.3}, not below a peer's at H/dx = 40, {best_peer:.3}"));
     }
     assert!(failed.is_empty(), "{failed:#?}");
 }
