@@ -8,10 +8,10 @@
 //!   H/dx = 400: front x/H at t √(g/H) = 1 and 2 within 3 % at H/dx = 40, closer at 80; the
 //!   far-wall pressure sensors against De Courcy et al. (2024): RMS, correlation and the
 //!   first peak's value and time, the medians of three draws of the chaotic impact, each
-//!   bound from the engine's spread over 18 draws (see [`sensor_bounds`]); the median
-//!   draw's worst sensor below the worst of the better of TrixiParticles' own WCSPH and
-//!   EDAC runs at the same H/dx = 40, measured with the same metric, whose runs at 40, 80
-//!   and 400 the metric must see converge.
+//!   bound from the engine's spread over 18 draws (see [`sensor_bounds`]); and against a
+//!   peer: the median draw's worst sensor below that of the better of TrixiParticles' own
+//!   WCSPH and EDAC runs at the same H/dx = 40, by the same metric, which must see those
+//!   runs converge from H/dx = 40 to 80 to 400.
 
 mod common;
 
@@ -329,8 +329,8 @@ fn peers_worst_rms_at_40() -> [(&'static str, f64); 2] {
 }
 
 /// The metric sees a converging code converge: the worst sensor's RMS of each of
-/// TrixiParticles' models falls from H/dx = 40 to 80, and EDAC's on to 400 (its WCSPH run
-/// at 400 is the front's reference). Measured (2026-12-22), P1 / P2 / P3 / P4: WCSPH 0.232 /
+/// TrixiParticles' models falls from H/dx = 40 to 80 to 400 (the WCSPH run at 400 is also
+/// the front's reference). Measured (2026-12-22), P1 / P2 / P3 / P4: WCSPH 0.232 /
 /// 0.188 / 0.141 / 0.103 at 40, 0.163 / 0.137 / 0.117 / 0.096 at 80, 0.109 / 0.092 / 0.081 /
 /// 0.075 at 400; EDAC 0.211 / 0.181 / 0.161 / 0.145, 0.131 / 0.118 / 0.110 / 0.108, 0.057 /
 /// 0.045 / 0.047 / 0.045. Only EDAC at H/dx = 400 meets the 0.10 on every sensor.
