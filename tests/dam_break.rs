@@ -393,12 +393,15 @@ fn marrone_sensors(wall_damping: f64) -> Vec<Vec<(f64, f64)>> {
 fn marrone_pressure_sensors_against_de_courcy() {
     let draws: Vec<Vec<Vec<(f64, f64)>>> = [0.1, 0.1000001, 0.0999999].iter().map(|&t| marrone_sensors(t)).collect();
     let mut failed = Vec::new();
+    // each draw's worst sensor's RMS
+    let mut worst = vec![0.0f64; draws.len()];
     for (k, (name, _)) in SENSORS.iter().enumerate() {
         let measured = de_courcy(name);
-        for (d, draw) in draws.iter().enumerate() {
-            println!("draw {d}: {}", de_courcy_failures(name, &draw[k], &measured).0);
-        }
         let figures: Vec<SensorFigures> = draws.iter().map(|draw| sensor_figures(&draw[k], &measured)).collect();
+        for (d, f) in figures.iter().enumerate() {
+            println!("draw {d}: {}", figures_failures(name, f).0);
+            worst[d] = worst[d].max(f.whole.rms);
+        }
         let (line, failures) = median_failures(name, &figures);
         println!("{line}");
         failed.extend(failures.into_iter().map(|f| format!("{name}: {f}")));
@@ -406,7 +409,6 @@ fn marrone_pressure_sensors_against_de_courcy() {
     // against a peer at the same resolution: the median draw's worst sensor below the
     // better of TrixiParticles' WCSPH and EDAC runs' worst (0.232 and 0.211; this solver's
     // 0.150 ± 0.022 over nine draws)
-    let mut worst: Vec<f64> = draws.iter().map(|d| worst_rms(d).0).collect();
     worst.sort_by(f64::total_cmp);
     let peers = peers_worst_rms_at_40();
     let best_peer = peers.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
