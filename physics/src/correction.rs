@@ -68,6 +68,11 @@ pub type CorrectionOut<'a, const D: usize> =
 ///                                                           of the step, 0 for fixed walls)
 /// ```
 ///
+/// Where the boundary neighbours do not all move alike (a moving wall next to a fixed
+/// one) the guard is applied once per velocity, each body with its own n, w and u*_w
+/// (`guard_each_body`); elsewhere, and so in every case without moving walls, it is the
+/// one constraint above.
+///
 /// The pressure holds fluid off the walls wherever it acts; free-surface particles have
 /// p = 0 and nothing but this guard stops a thin jet thrown against a wall
 /// (cases/dam_break_2d_marrone: a sheet running up the far wall put one centre 0.58 dx
@@ -100,6 +105,8 @@ pub fn pressure_acceleration<const D: usize>(
         let mut grad = Vector::ZERO;
         let mut towards_boundary = Vector::ZERO;
         let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
+        // the first boundary neighbour, and whether another one moves differently
+        let (mut first_boundary, mut bodies) = (None, false);
         let mut order = ShiftSums::new();
         let js = nb.decode(li, &mut list);
         pairs.load(k, xi, js, pos, false);
@@ -115,6 +122,10 @@ pub fn pressure_acceleration<const D: usize>(
                 if kind[j] == Kind::Wall && r2 < nearest_wall.0 {
                     nearest_wall = (r2, r, j);
                 }
+                match first_boundary {
+                    None => first_boundary = Some(j),
+                    Some(b) => bodies |= vel_star[j] != vel_star[b],
+                }
             }
         }
         let corrected = match c.gradient {
@@ -128,17 +139,11 @@ pub fn pressure_acceleration<const D: usize>(
         if c.viscosity_in_correction {
             acc += viscous_acceleration(c, &mut pairs, js, vel_star, i);
         }
-        let norm = towards_boundary.norm();
-        if nearest_wall.0.is_finite() && norm > 0.0 {
-            let n = towards_boundary * (-1.0 / norm);
-            let d = nearest_wall.1.dot(n);
-            let un = (vel_star[i] + acc * dt - vel_star[nearest_wall.2]).dot(n);
-            let floor = ((c.wall_gap - d) / dt).min(0.0);
-            if un < floor {
-                acc += n * ((floor - un) / dt);
-                guard_out[li] = floor - un;
-            }
-        }
+        guard_out[li] = if bodies {
+            guard_each_body(c, (&pairs, js), kind, vel_star, i, (&mut acc, dt))
+        } else {
+            guard_one_body(c, (towards_boundary, nearest_wall), vel_star, i, (&mut acc, dt))
+        };
         let u = vel_star[i] + acc * dt;
         if let (Some(s), Some(out)) = (&c.shifting, shift_out.0.as_deref_mut()) {
             out[li] = order.shift(s, (rho[i], u.norm(), dt), (&pairs.r, js, kind));
@@ -148,6 +153,83 @@ pub fn pressure_acceleration<const D: usize>(
         accel2_out[li] = a.norm2();
     }
 }
+
+/// The wall guard against one rigid body: `towards` = Σ_b F_ib r_ib over its wall and
+/// dummy neighbours b, `nearest` = (r², r_iw, w) of its nearest wall particle w (r² = ∞:
+/// none). Adds the guard's push to `acc` and returns the normal speed it took away.
+#[inline]
+fn guard_one_body<const D: usize>(
+    c: &Constants,
+    (towards, nearest): (Vector<D>, (f64, Vector<D>, usize)),
+    vel_star: &[Vector<D>],
+    i: usize,
+    (acc, dt): (&mut Vector<D>, f64),
+) -> f64 {
+    let norm = towards.norm();
+    if !nearest.0.is_finite() || norm == 0.0 {
+        return 0.0;
+    }
+    let n = towards * (-1.0 / norm);
+    let d = nearest.1.dot(n);
+    let un = (vel_star[i] + *acc * dt - vel_star[nearest.2]).dot(n);
+    let floor = ((c.wall_gap - d) / dt).min(0.0);
+    if un >= floor {
+        return 0.0;
+    }
+    *acc += n * ((floor - un) / dt);
+    floor - un
+}
+
+/// The wall guard where the boundary neighbours move at different velocities (a piston
+/// over a fixed floor): one [`guard_one_body`] per velocity, each with its own normal and
+/// its own nearest wall particle, applied in turn [`GUARD_PASSES`] times over (the normals
+/// of two bodies that meet are not orthogonal where one body's support is cut by the
+/// other: at the paddle's foot its normal tilts 25° towards the floor, and one pass of the
+/// paddle's constraint would undo part of the floor's). With one normal averaged over both
+/// the paddle's foot tilted the floor's normal towards the paddle and the speed was taken
+/// relative to a floor particle, so a particle pushed along the floor while sinking read
+/// as leaving the wall (cases/piston_solitary_2d: one went 0.5 dx through the floor at
+/// t = 1.73 s). Returns the normal speed taken away in all.
+#[cold]
+fn guard_each_body<const D: usize>(
+    c: &Constants,
+    (pairs, js): (&Pairs<D>, &[u32]),
+    kind: &[Kind],
+    vel_star: &[Vector<D>],
+    i: usize,
+    (acc, dt): (&mut Vector<D>, f64),
+) -> f64 {
+    let boundary = |n: &usize| !kind[js[*n] as usize].is_water();
+    let velocity = |n: usize| vel_star[js[n] as usize];
+    let mut bodies = Vec::new();
+    for first in (0..js.len()).filter(boundary) {
+        let v = velocity(first);
+        if (0..first).filter(boundary).any(|m| velocity(m) == v) {
+            continue;
+        }
+        let (mut towards, mut nearest) = (Vector::ZERO, (f64::INFINITY, Vector::ZERO, i));
+        for n in (first..js.len()).filter(boundary).filter(|&n| velocity(n) == v) {
+            let (j, r) = (js[n] as usize, pairs.r[n]);
+            towards += r * pairs.f[n];
+            if kind[j] == Kind::Wall && pairs.r2[n] < nearest.0 {
+                nearest = (pairs.r2[n], r, j);
+            }
+        }
+        bodies.push((towards, nearest));
+    }
+    let mut cut = 0.0;
+    for _ in 0..GUARD_PASSES {
+        for &body in &bodies {
+            cut += guard_one_body(c, body, vel_star, i, (&mut *acc, dt));
+        }
+    }
+    cut
+}
+
+/// How often [`guard_each_body`] applies every body's constraint. Two constraints whose
+/// normals meet at 115° (the paddle's foot) leave cos²(65°) = 18 % of the violation per
+/// pass; three passes leave 0.6 %.
+const GUARD_PASSES: usize = 3;
 
 /// ⟨ν∇²u*⟩_i = −ν Σ_j a_ij (u*_i − u*_j) over the loaded pairs (the two-pass step,
 /// [`crate::fused`]; Morris et al. 1997 as the three-pass predictor has it).

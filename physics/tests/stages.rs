@@ -707,6 +707,81 @@ fn wall_guard_stops_fluid_at_the_wall_face() {
     assert_eq!(guarded_fall(3.0 * DX, -2.0, dt), (3.0 * DX - 2.0 * dt, -2.0, 0));
 }
 
+/// One fluid particle in the corner between a tank's fixed floor (face z = 0) and a paddle
+/// standing on it (face x = 0.05 m) that moves along +x at its crest speed U: it starts
+/// at `(x0, z0)` with velocity `(U + du, w)` and is taken through one step. Its position
+/// and velocity after the step, the paddle's U and the count of guarded particles.
+fn guarded_in_a_paddle_corner((x0, z0): (f64, f64), (du, w): (f64, f64)) -> ([f64; 2], [f64; 2], f64, usize) {
+    let dt = 2.5e-4;
+    let mut p = params(KernelKind::WendlandC2, 1.4, true);
+    p.nu = 0.0;
+    p.time_step = TimeStepPolicy::Fixed { dt };
+    let layers = wall_layers(p.kernel(2).support(), DX);
+    let mut builder = Builder::<2>::new(DX, layers);
+    builder.tank(&Aabb { min: Vector::ZERO, max: Vector([0.2, 0.2]) }).unwrap();
+    let mut ps = builder.finish();
+    let paddle =
+        geometry::BoxWalls::obstacle(&Aabb { min: Vector::ZERO, max: Vector([0.05, 0.1]) }, true, DX, layers, 1 << 30)
+            .unwrap();
+    paddle.generate_all(&mut ps);
+    // started so that t = Δt is the crest's time, when the paddle is fastest (θ = 0: X is
+    // half the stroke)
+    let at_rest = piston::PistonMotion::solitary(0.04, 0.2, 9.81, 0.0);
+    let (k, c) = at_rest.wave();
+    let crest = (piston::PHASE + 0.5 * k * at_rest.stroke()) / (k * c);
+    let motion = piston::PistonMotion::solitary(0.04, 0.2, 9.81, dt - crest);
+    let u = motion.velocity(dt);
+    // the paddle already moves at U (at the crest its acceleration is 0)
+    for i in 0..ps.len() {
+        if paddle.ids().contains(&ps.id[i]) {
+            ps.vel[i] = Vector([motion.velocity(0.0), 0.0]);
+        }
+    }
+    ps.push(Particle {
+        id: 1 << 40,
+        kind: Kind::Fluid,
+        pos: Vector([x0, z0]),
+        vel: Vector([u + du, w]),
+        rho: 0.0,
+        p: 0.0,
+        parent: 1 << 40,
+    });
+    let pad = Vector([(layers + 2) as f64 * DX; 2]);
+    let mut s = Solver::new(p, ps, Vector::ZERO, Vector::ZERO - pad, Vector([0.2, 0.2]) + pad);
+    s.set_moving_walls(vec![piston::MovingWalls { ids: paddle.ids(), motion }]);
+    let stats = s.step().expect("finite");
+    let ps = s.particles();
+    let i = (0..ps.len()).find(|&i| ps.kind[i] == Kind::Fluid).expect("the fluid particle");
+    (ps.pos[i].0, ps.vel[i].0, u, stats.guarded)
+}
+
+#[test]
+fn wall_guard_holds_fluid_on_a_fixed_floor_in_front_of_a_moving_paddle() {
+    // pushed along the floor at the paddle's speed while sinking, 0.05 dx behind the
+    // floor's face and 0.02 dx in front of the paddle's (cases/piston_solitary_2d's corner
+    // particle at t = 1.5 s): one normal averaged over paddle and floor, (0.8, 0.6), with
+    // the speed taken relative to a floor particle read it as leaving the wall (the
+    // obstacle's outer wall layer lies on its box, the face dx/2 outside)
+    let (x0, z0) = (0.05 + 0.52 * DX, -0.05 * DX);
+    let ([x, z], [ux, uz], u, n) = guarded_in_a_paddle_corner((x0, z0), (0.0, -0.02));
+    println!(
+        "paddle corner: U = {u:.4} m/s, after a step x − x0 = {:.3e} m, z = {z:.3e} m, u = ({ux:.4}, {uz:.4}), {n} guarded",
+        x - x0
+    );
+    assert!(u > 0.2, "the paddle moves: U = {u}");
+    assert_eq!(n, 1);
+    // it stops sinking, to the floor's kernel normal (tilted by ~1e-3 where the particle
+    // sits 0.02 dx off the floor's lattice: u_z ≥ −1e-3 u_x)
+    assert!(uz > -0.02 * 0.05 && z - z0 > -0.02 * 0.05 * 2.5e-4, "sinks on into the floor: u_z = {uz}, z = {z}");
+    // and goes on with the paddle, not thrown off it by the paddle's tilted normal
+    assert!((ux - u).abs() < 1e-3, "u_x = {ux}, U = {u}");
+    // a particle leaving both walls is untouched
+    let ([_, _], [ux, uz], u, n) = guarded_in_a_paddle_corner((x0 + 0.3 * DX, 0.5 * DX), (0.1, 0.3));
+    println!("leaving both: u = ({ux:.6}, {uz:.6}) for ({:.6}, 0.3), {n} guarded", u + 0.1);
+    assert_eq!(n, 0);
+    assert!((ux - (u + 0.1)).abs() < 1e-6 && (uz - 0.3).abs() < 1e-6, "({ux}, {uz})");
+}
+
 // ---------------------------------------------------------------------------------------
 // 8. Determinism across threads and block sizes.
 
