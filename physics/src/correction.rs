@@ -105,8 +105,6 @@ pub fn pressure_acceleration<const D: usize>(
         let mut grad = Vector::ZERO;
         let mut towards_boundary = Vector::ZERO;
         let mut nearest_wall = (f64::INFINITY, Vector::ZERO, i);
-        // the first boundary neighbour, and whether another one moves differently
-        let (mut first_boundary, mut bodies) = (None, false);
         let mut order = ShiftSums::new();
         let js = nb.decode(li, &mut list);
         pairs.load(k, xi, js, pos, false);
@@ -122,10 +120,6 @@ pub fn pressure_acceleration<const D: usize>(
                 if kind[j] == Kind::Wall && r2 < nearest_wall.0 {
                     nearest_wall = (r2, r, j);
                 }
-                match first_boundary {
-                    None => first_boundary = Some(j),
-                    Some(b) => bodies |= vel_star[j] != vel_star[b],
-                }
             }
         }
         let corrected = match c.gradient {
@@ -139,7 +133,7 @@ pub fn pressure_acceleration<const D: usize>(
         if c.viscosity_in_correction {
             acc += viscous_acceleration(c, &mut pairs, js, vel_star, i);
         }
-        guard_out[li] = if bodies {
+        guard_out[li] = if c.moving_walls && nearest_wall.0.is_finite() && moves_unlike(js, kind, vel_star) {
             guard_each_body(c, (&pairs, js), kind, vel_star, i, (&mut acc, dt))
         } else {
             guard_one_body(c, (towards_boundary, nearest_wall), vel_star, i, (&mut acc, dt))
@@ -151,6 +145,15 @@ pub fn pressure_acceleration<const D: usize>(
         let a = (u - vel_out[li]) * (1.0 / dt);
         vel_out[li] = u;
         accel2_out[li] = a.norm2();
+    }
+}
+
+/// Whether the boundary neighbours `js` do not all move at one velocity.
+fn moves_unlike<const D: usize>(js: &[u32], kind: &[Kind], vel_star: &[Vector<D>]) -> bool {
+    let mut boundary = js.iter().map(|&j| j as usize).filter(|&j| !kind[j].is_water());
+    match boundary.next() {
+        Some(first) => boundary.any(|j| vel_star[j] != vel_star[first]),
+        None => false,
     }
 }
 

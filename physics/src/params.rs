@@ -162,6 +162,7 @@ impl Params {
             viscosity_in_correction: self.two_pass
                 && self.pressure == PressureModel::Eisph
                 && self.density_error_diffusion == 0.0,
+            moving_walls: false,
         }
     }
 

@@ -30,6 +30,7 @@ fn constants(d: usize) -> Constants {
         gradient: Default::default(),
         density_error_diffusion: 0.0,
         viscosity_in_correction: false,
+        moving_walls: false,
     }
 }
 

@@ -129,6 +129,9 @@ pub struct Constants {
     /// The two-pass step ([`crate::fused`], `passes = 2`): u* without the viscous term,
     /// which the correction adds (EISPH without density-error diffusion).
     pub viscosity_in_correction: bool,
+    /// Some wall particles move ([`crate::solver::Solver::set_moving_walls`]): the wall
+    /// guard then tells the bodies apart ([`crate::correction::pressure_acceleration`]).
+    pub moving_walls: bool,
 }
 
 impl Constants {
