@@ -254,8 +254,7 @@ impl<const D: usize> Solver<D> {
 
     /// Move these wall particles by their prescribed motion (EISPH; see [`Self::move_walls`]).
     pub fn set_moving_walls(&mut self, moving: Vec<MovingWalls>) {
-        self.consts.moving_walls = !moving.is_empty();
-        self.moving = moving;
+        (self.consts.moving_walls, self.moving) = (!moving.is_empty(), moving);
     }
 
     /// Report every task and exchange to `recorder`.
