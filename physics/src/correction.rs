@@ -90,7 +90,7 @@ pub fn pressure_acceleration<const D: usize>(
     ((vel_out, accel2_out), (guard_out, mut shift_out)): CorrectionOut<'_, D>,
 ) {
     let k = &c.kernel;
-    let (mut pairs, mut list) = (Pairs::default(), Vec::new());
+    let (mut pairs, mut list, mut bodies) = (Pairs::default(), Vec::new(), Vec::new());
     for (li, i) in nb.range().enumerate() {
         guard_out[li] = 0.0;
         accel2_out[li] = 0.0;
@@ -134,7 +134,7 @@ pub fn pressure_acceleration<const D: usize>(
             acc += viscous_acceleration(c, &mut pairs, js, vel_star, i);
         }
         guard_out[li] = if c.moving_walls && nearest_wall.0.is_finite() && moves_unlike(js, kind, vel_star) {
-            guard_each_body(c, (&pairs, js), kind, vel_star, i, (&mut acc, dt))
+            guard_each_body(c, (&pairs, js, &mut bodies), kind, vel_star, i, (&mut acc, dt))
         } else {
             guard_one_body(c, (towards_boundary, nearest_wall), vel_star, i, (&mut acc, dt))
         };
@@ -157,13 +157,16 @@ fn moves_unlike<const D: usize>(js: &[u32], kind: &[Kind], vel_star: &[Vector<D>
     }
 }
 
-/// The wall guard against one rigid body: `towards` = Σ_b F_ib r_ib over its wall and
-/// dummy neighbours b, `nearest` = (r², r_iw, w) of its nearest wall particle w (r² = ∞:
-/// none). Adds the guard's push to `acc` and returns the normal speed it took away.
+/// What the wall guard needs of one rigid body near a fluid particle: Σ_b F_ib r_ib over
+/// its boundary neighbours b, and (r², r_iw, w) of its nearest wall particle w.
+type BodySums<const D: usize> = (Vector<D>, (f64, Vector<D>, usize));
+
+/// The wall guard against one rigid body, from its [`BodySums`] (r² = ∞: no wall particle
+/// in reach). Adds the guard's push to `acc` and returns the normal speed it took away.
 #[inline]
 fn guard_one_body<const D: usize>(
     c: &Constants,
-    (towards, nearest): (Vector<D>, (f64, Vector<D>, usize)),
+    (towards, nearest): BodySums<D>,
     vel_star: &[Vector<D>],
     i: usize,
     (acc, dt): (&mut Vector<D>, f64),
@@ -192,11 +195,12 @@ fn guard_one_body<const D: usize>(
 /// the paddle's foot tilted the floor's normal towards the paddle and the speed was taken
 /// relative to a floor particle, so a particle pushed along the floor while sinking read
 /// as leaving the wall (cases/piston_solitary_2d: one went 0.5 dx through the floor at
-/// t = 1.73 s). Returns the normal speed taken away in all.
+/// t = 1.73 s). `bodies` is scratch for each body's sums, reused from particle to
+/// particle. Returns the normal speed taken away in all.
 #[cold]
 fn guard_each_body<const D: usize>(
     c: &Constants,
-    (pairs, js): (&Pairs<D>, &[u32]),
+    (pairs, js, bodies): (&Pairs<D>, &[u32], &mut Vec<BodySums<D>>),
     kind: &[Kind],
     vel_star: &[Vector<D>],
     i: usize,
@@ -204,7 +208,7 @@ fn guard_each_body<const D: usize>(
 ) -> f64 {
     let boundary = |n: &usize| !kind[js[*n] as usize].is_water();
     let velocity = |n: usize| vel_star[js[n] as usize];
-    let mut bodies = Vec::new();
+    bodies.clear();
     for first in (0..js.len()).filter(boundary) {
         let v = velocity(first);
         if (0..first).filter(boundary).any(|m| velocity(m) == v) {
@@ -222,7 +226,7 @@ fn guard_each_body<const D: usize>(
     }
     let mut cut = 0.0;
     for _ in 0..GUARD_PASSES {
-        for &body in &bodies {
+        for &body in bodies.iter() {
             cut += guard_one_body(c, body, vel_star, i, (&mut *acc, dt));
         }
     }
