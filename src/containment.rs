@@ -18,6 +18,8 @@ use eisph_physics::boundary::SiteWalls;
 use eisph_physics::geometry::Aabb;
 use eisph_physics::{Kind, Params, Particles, Vector};
 use eisph_runtime::{Comm, CommError};
+use rayon::ThreadPool;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::fmt;
@@ -274,9 +276,29 @@ impl<const D: usize> Walls<D> {
     /// Surveys the first `n` stored particles (a subdomain's owned ones); non-finite
     /// positions are left to the solver's own check.
     pub fn survey(&self, ps: &Particles<D>, n: usize) -> Survey {
+        self.survey_range(ps, 0..n)
+    }
+
+    /// [`Self::survey`] in chunks on `pool`'s workers (the global pool without one), the
+    /// chunks' surveys combined in storage order: the same survey, ids in the same order.
+    pub fn survey_on(&self, ps: &Particles<D>, n: usize, pool: Option<&ThreadPool>) -> Survey {
+        const CHUNK: usize = 8192;
+        let survey = || {
+            (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|k| self.survey_range(ps, k * CHUNK..((k + 1) * CHUNK).min(n)))
+                .reduce(Survey::default, Survey::then)
+        };
+        match pool {
+            Some(p) => p.install(survey),
+            None => survey(),
+        }
+    }
+
+    fn survey_range(&self, ps: &Particles<D>, range: std::ops::Range<usize>) -> Survey {
         let mut s = Survey::default();
         let mut scratch = Vec::new();
-        for i in 0..n {
+        for i in range {
             let x = ps.pos[i];
             if ps.kind[i] != Kind::Fluid || !x.is_finite() {
                 continue;
@@ -325,6 +347,16 @@ impl Survey {
                 self.worst = Some(o);
             }
         }
+    }
+
+    /// This survey followed by `later`'s, of the particles stored after this one's: as
+    /// [`Self::combine`], with the ids appended.
+    fn then(mut self, mut later: Survey) -> Survey {
+        self.ids_through.append(&mut later.ids_through);
+        self.ids_outside.append(&mut later.ids_outside);
+        self.ids_over.append(&mut later.ids_over);
+        self.combine(later);
+        self
     }
 
     /// Flat encoding for a gather: counts, deepest, then the offender if any.
@@ -662,5 +694,29 @@ mod tests {
                 (whole.through, whole.outside, whole.deepest_m, &whole.worst)
             );
         }
+    }
+
+    #[test]
+    fn a_survey_in_chunks_on_a_pool_is_the_serial_survey() {
+        let w = walls();
+        // 20 000 particles (three chunks), a few through, outside or over a wall, and
+        // equally deep offenders in different chunks
+        let points: Vec<(u64, [f64; 2])> = (0..20_000u64)
+            .map(|k| {
+                let x = match k % 997 {
+                    0 => [0.3, -0.02],
+                    1 => [-0.02, 0.1],
+                    2 => [0.3, -0.5],
+                    _ => [0.01 + 0.9 * (k as f64 / 20_000.0), 0.1],
+                };
+                (20_000 - k, x)
+            })
+            .collect();
+        let all = fluid(&points);
+        let serial = w.survey(&all, all.len());
+        assert!(serial.through > 20 && serial.outside > 0, "the case has offenders: {serial:?}");
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().expect("pool");
+        assert_eq!(w.survey_on(&all, all.len(), Some(&pool)), serial);
+        assert_eq!(w.survey_on(&all, 5, None), w.survey(&all, 5));
     }
 }

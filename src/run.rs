@@ -669,7 +669,7 @@ impl ContainmentCheck {
 
 impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for ContainmentCheck {
     fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
-        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
+        let local = run.walls.survey_on(run.solver.particles(), run.solver.sub.n_owned(), run.solver.pool());
         let combined = combine_surveys(run.comm(), &local, D)?;
         let (step, time) = (run.solver.steps(), run.solver.time());
         let outside = combined.outside;

@@ -947,7 +947,7 @@ impl<const D: usize> Checks<D> {
 
     /// Collective: fluid through walls and outside the domain, all ranks together.
     fn survey<C: Comm + ?Sized>(&self, run: &mut Run<'_, C, D>) -> Result<crate::containment::Survey, RunError> {
-        let local = run.walls.survey(run.solver.particles(), run.solver.sub.n_owned());
+        let local = run.walls.survey_on(run.solver.particles(), run.solver.sub.n_owned(), run.solver.pool());
         Ok(crate::containment::combine_surveys(run.comm(), &local, D)?)
     }
 }
