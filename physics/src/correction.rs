@@ -28,7 +28,10 @@ use crate::pairs::Pairs;
 use crate::particles::Kind;
 use crate::shifting::ShiftSums;
 use crate::stages::{Constants, PressureGradient};
+use crate::tally::on_pool;
 use crate::vector::Vector;
+use rayon::ThreadPool;
+use rayon::prelude::*;
 
 /// The smallest det(M_i) (1 on the rest lattice) at which the corrected gradient is used.
 /// Measured on cases/dam_break_2d_marrone (H/dx = 40): with 0.25 the impact on the far wall
@@ -38,9 +41,12 @@ pub const CORRECTED_DET_MIN: f64 = 0.9;
 
 /// p/ρ² of every stored particle, the term the correction's symmetric gradient reads per
 /// pair (computed once per particle instead of once per pair).
-pub fn pressure_over_density2(p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
+pub fn pressure_over_density2(on: (Option<&ThreadPool>, bool), p: &[f64], rho: &[f64], out: &mut Vec<f64>) {
     out.clear();
-    out.extend(p.iter().zip(rho).map(|(&p, &rho)| p / (rho * rho)));
+    let of = |(&p, &rho): (&f64, &f64)| p / (rho * rho);
+    on_pool(on, |parallel| {
+        if parallel { out.par_extend(p.par_iter().zip(rho).map(of)) } else { out.extend(p.iter().zip(rho).map(of)) }
+    });
 }
 
 /// The outputs of [`pressure_acceleration`]: (u, |a|²) and (the guard's cut, the shift).

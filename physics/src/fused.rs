@@ -41,7 +41,7 @@ use crate::stages::{
     Constants, MirrorSums, RowSums, WallMotion, WallPressure, dummy_pressure, extrapolated_wall_pressure, jacobi,
     source_of, wall_normal,
 };
-use crate::sweeps::largest_change;
+use crate::sweeps::largest_change_on;
 use crate::vector::Vector;
 use eisph_runtime::stage::{HaloFill, Stage};
 use rayon::prelude::*;
@@ -176,7 +176,7 @@ impl<const D: usize> Solver<D> {
         let c = self.consts;
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
-        let n_owned = self.sub.n_owned();
+        let (n_owned, on) = (self.sub.n_owned(), (self.pool.as_deref(), self.sub.parallel()));
         let (blocks, parent, ps) = self.sub.stage_view_mut();
         let (kind, pos, vel, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.p);
         let vel_star = &self.scratch.vel_star;
@@ -190,7 +190,7 @@ impl<const D: usize> Solver<D> {
             &|b, out| density_source_sweep(&c, b, kind, pos, (vel, vel_star), p, parent, g, dt, out),
             exchange,
         );
-        self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
+        self.sweep_change = largest_change_on(on, &ps.p[..n_owned], &self.scratch.p_next);
         std::mem::swap(&mut ps.p, &mut self.scratch.p_next);
         r.map_err(|e| self.exchange_error(e))
     }

@@ -35,6 +35,7 @@ pub mod solver;
 pub mod stages;
 pub mod subdomain;
 pub mod sweeps;
+mod tally;
 pub mod tiles;
 pub mod vector;
 pub mod wcsph;

@@ -192,6 +192,45 @@ pub fn shrink_slack<T>(v: &mut Vec<T>) {
     }
 }
 
+/// The first index of each cycle of `order` longer than one (in increasing order), with
+/// `done` as one bit per index of scratch.
+fn cycle_leaders(order: &[u32], done: &mut Vec<u64>, leaders: &mut Vec<u32>) {
+    done.clear();
+    done.resize(order.len().div_ceil(64), 0);
+    leaders.clear();
+    for k in 0..order.len() {
+        if done[k / 64] >> (k % 64) & 1 != 0 {
+            continue;
+        }
+        done[k / 64] |= 1 << (k % 64);
+        let mut at = order[k] as usize;
+        if at == k {
+            continue;
+        }
+        leaders.push(k as u32);
+        while at != k {
+            done[at / 64] |= 1 << (at % 64);
+            at = order[at] as usize;
+        }
+    }
+}
+
+/// Permutes `field` (`field[k]` becomes `field[order[k]]`) along the cycles that start at
+/// `leaders`.
+fn follow_cycles<T: Copy>(field: &mut [T], order: &[u32], leaders: &[u32]) {
+    for &k in leaders {
+        let k = k as usize;
+        let first = field[k];
+        let (mut at, mut src) = (k, order[k] as usize);
+        while src != k {
+            field[at] = field[src];
+            at = src;
+            src = order[at] as usize;
+        }
+        field[at] = first;
+    }
+}
+
 macro_rules! particle_fields {
     ($( $(#[$doc:meta])* $name:ident : $ty:ty ),* $(,)?) => {
         /// The persistent particle state, one `Vec` per field.
@@ -301,6 +340,21 @@ macro_rules! particle_fields {
                     }
                     $( self.$name[start + at] = first.$name; )*
                 }
+            }
+
+            /// [`Self::permute_in_place`] with the fields in parallel: the cycles' leaders
+            /// first (`scratch`: the done bits and the leaders), then each field follows
+            /// them on a worker of its own. The same permutation.
+            pub fn permute_in_place_par(&mut self, start: usize, order: &[u32], (done, leaders): (&mut Vec<u64>, &mut Vec<u32>)) {
+                cycle_leaders(order, done, leaders);
+                let leaders = &leaders[..];
+                let Self { $($name),* } = self;
+                rayon::scope(|s| {
+                    $(
+                        let field = &mut $name[start..start + order.len()];
+                        s.spawn(move |_| follow_cycles(field, order, leaders));
+                    )*
+                });
             }
 
             /// Bytes of one particle's persistent state when packed.
@@ -443,6 +497,9 @@ mod tests {
             for k in 0..150 {
                 assert_eq!(whole.get(50 + k), gathered.get(k), "particle {k}");
             }
+            let (mut by_fields, mut leaders) = (ps.clone(), Vec::new());
+            by_fields.permute_in_place_par(50, &order, (&mut done, &mut leaders));
+            assert_eq!(by_fields, whole, "the fields permuted in parallel");
         }
     }
 

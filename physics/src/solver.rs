@@ -24,7 +24,9 @@ use crate::particles::{Kind, Particles};
 use crate::piston::MovingWalls;
 use crate::stages::{self, Constants};
 use crate::subdomain::Subdomain;
-use crate::sweeps::{self, SweepCount, SweepPolicy, largest_change};
+use crate::sweeps::{self, SweepCount, SweepPolicy, largest_change_on};
+pub use crate::tally::StepStats;
+use crate::tally::advance;
 use crate::vector::Vector;
 use eisph_runtime::stage::{HaloFill, Recorder, Stage};
 use rayon::ThreadPool;
@@ -33,78 +35,6 @@ use std::time::Instant;
 
 /// A stage's halo fill through the neighbours.
 type Fill<'a, O> = HaloFill<'a, O, ExchangeError>;
-
-/// Figures of the last step.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StepStats {
-    pub dt: f64,
-    pub max_speed: f64,
-    pub max_accel: f64,
-    pub kinetic_energy: f64,
-    /// Owned particles of all subdomains after the step's migration.
-    pub particles: usize,
-    /// Fluid particles of all subdomains whose normal velocity the wall guard limited
-    /// ([`correction::pressure_acceleration`]).
-    pub guarded: usize,
-    /// Of this subdomain's, the id of the one whose normal speed it cut most and that cut
-    /// [m/s] (not reduced over subdomains).
-    pub guarded_most: Option<(u64, f64)>,
-    /// The largest pressure change of any particle in the step's last Jacobi sweep [Pa]
-    /// (EISPH: how far the sweeps are from converged; ISPH: its first sweep; WCSPH: 0).
-    pub sweep_change: f64,
-    /// EISPH: the Jacobi sweeps the step took, and the last one's max |Δp| over max |p|
-    /// ([`crate::sweeps`]); 0 for the other models.
-    pub sweeps: usize,
-    pub sweep_residual: f64,
-    /// Particles the open boundaries made, let in, dropped and removed in the step (all
-    /// subdomains; [`crate::inflow`]).
-    pub inflow: InflowTally,
-}
-
-/// The figures of the fluid particles a step has advanced, and the first that went
-/// non-finite.
-pub(crate) struct Tally {
-    pub(crate) stats: StepStats,
-    bad: Option<usize>,
-}
-
-impl Tally {
-    pub(crate) fn new(dt: f64) -> Self {
-        Self { stats: StepStats { dt, ..Default::default() }, bad: None }
-    }
-
-    /// Fluid particle `i` now moves at `u` after accelerating at `a`.
-    pub(crate) fn add(&mut self, i: usize, u2: f64, a2: f64, finite: bool, mass: f64) {
-        if !(finite && u2.is_finite() && a2.is_finite()) && self.bad.is_none() {
-            self.bad = Some(i);
-        }
-        self.stats.max_speed = self.stats.max_speed.max(u2);
-        self.stats.max_accel = self.stats.max_accel.max(a2);
-        self.stats.kinetic_energy += 0.5 * mass * u2;
-    }
-
-    /// The step's figures, and the diagnosis of the first non-finite particle (`what`) if
-    /// there is one (the caller decides, with the other subdomains, whether the step failed).
-    pub(crate) fn finish<const D: usize>(
-        self,
-        ps: &Particles<D>,
-        step: u64,
-        time: f64,
-        what: &str,
-    ) -> (StepStats, Option<SolverError>) {
-        let unstable = self.bad.map(|i| SolverError::Unstable {
-            step,
-            time,
-            what: what.into(),
-            id: ps.id[i],
-            pos: ps.pos[i].0.to_vec(),
-        });
-        let mut stats = self.stats;
-        stats.max_speed = stats.max_speed.sqrt();
-        stats.max_accel = stats.max_accel.sqrt();
-        (stats, unstable)
-    }
-}
 
 /// Per-step scratch arrays, owned by the solver and reused every step. Buffers whose
 /// lifetimes within a step do not overlap are one: `p_next` holds p/ρ² in the correction
@@ -248,7 +178,9 @@ impl<const D: usize> Solver<D> {
         self.inflow.inlets.iter().map(|i| i.state(now, g).1.abs()).fold(0.0, f64::max)
     }
 
+    /// Run the stages, and the subdomain's sort, on `pool` (the rank's workers).
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
+        self.sub.set_pool(pool.clone());
         self.pool = Some(pool);
     }
 
@@ -402,7 +334,8 @@ impl<const D: usize> Solver<D> {
         let eisph = self.params.pressure == PressureModel::Eisph;
         // every subdomain learns whether any went non-finite, so all fail the same step
         let failed = f64::from(u8::from(unstable.is_some()));
-        let largest_p = if eisph { sweeps::largest(&self.sub.particles.p[..self.sub.n_owned()]) } else { 0.0 };
+        let on = (self.pool.as_deref(), self.sub.parallel());
+        let largest_p = if eisph { sweeps::largest_on(on, &self.sub.particles.p[..self.sub.n_owned()]) } else { 0.0 };
         let mut extremes = [stats.max_speed, stats.max_accel, stats.sweep_change, largest_p, failed];
         ex.max(&mut extremes).map_err(|e| self.exchange_error(e))?;
         [stats.max_speed, stats.max_accel, stats.sweep_change] = [extremes[0], extremes[1], extremes[2]];
@@ -598,7 +531,7 @@ impl<const D: usize> Solver<D> {
         let c = self.consts;
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
-        let n_owned = self.sub.n_owned();
+        let (n_owned, on) = (self.sub.n_owned(), (self.pool.as_deref(), self.sub.parallel()));
         let (blocks, parent, ps) = self.sub.stage_view_mut();
         let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let vel_star = &self.scratch.vel_star;
@@ -613,7 +546,7 @@ impl<const D: usize> Solver<D> {
             &|b, out| stages::source_sweep(&c, b, kind, pos, (vel, vel_star), rho, p, parent, g, dt, out),
             exchange,
         );
-        self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
+        self.sweep_change = largest_change_on(on, &ps.p[..n_owned], &self.scratch.p_next);
         std::mem::swap(&mut ps.p, &mut self.scratch.p_next);
         r.map_err(|e| self.exchange_error(e))
     }
@@ -624,7 +557,7 @@ impl<const D: usize> Solver<D> {
         let c = self.consts;
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
-        let n_owned = self.sub.n_owned();
+        let (n_owned, on) = (self.sub.n_owned(), (self.pool.as_deref(), self.sub.parallel()));
         let (blocks, parent, ps) = self.sub.stage_view_mut();
         let (kind, pos, vel, rho, p) = (&ps.kind, &ps.pos, &ps.vel, &ps.rho, &ps.p);
         let (vel_star, source) = (&self.scratch.vel_star[..], &self.scratch.source[..]);
@@ -640,7 +573,7 @@ impl<const D: usize> Solver<D> {
             },
             exchange,
         );
-        self.sweep_change = largest_change(&ps.p[..n_owned], &self.scratch.p_next);
+        self.sweep_change = largest_change_on(on, &ps.p[..n_owned], &self.scratch.p_next);
         std::mem::swap(&mut ps.p, &mut self.scratch.p_next);
         r.map_err(|e| self.exchange_error(e))
     }
@@ -661,10 +594,11 @@ impl<const D: usize> Solver<D> {
         let c = self.consts;
         let run =
             Stage { pool: self.pool.as_deref(), recorder: self.recorder.as_deref(), parallel: self.sub.parallel() };
+        let on = (self.pool.as_deref(), self.sub.parallel());
         let (blocks, _, ps) = self.sub.stage_view_mut();
         let (kind, pos, rho, p, vel) = (&ps.kind, &ps.pos, &ps.rho, &ps.p, &mut ps.vel);
         let s = &mut self.scratch;
-        correction::pressure_over_density2(p, rho, &mut s.p_next);
+        correction::pressure_over_density2(on, p, rho, &mut s.p_next);
         let (vel_star, p_over_rho2) = (&s.vel_star, &s.p_next);
         let shift = Optional((!s.shift.is_empty()).then_some(&mut s.shift[..]));
         run.run(
@@ -676,25 +610,10 @@ impl<const D: usize> Solver<D> {
         )
         .map_err(|e: ExchangeError| SolverError::Exchange { step: self.steps, source: e })?;
         let n = self.sub.n_owned();
-        let ps = &mut self.sub.particles;
-        let (accel2, guard, shift) = (&self.scratch.source, &self.scratch.guard, &self.scratch.shift);
-        let mut tally = Tally::new(dt);
-        let mut most = 0.0;
-        for i in 0..n {
-            if ps.kind[i] != Kind::Fluid {
-                continue;
-            }
-            if guard[i] > 0.0 {
-                tally.stats.guarded += 1;
-                if guard[i] > most {
-                    most = guard[i];
-                    tally.stats.guarded_most = Some((ps.id[i], most));
-                }
-            }
-            let u = ps.vel[i];
-            ps.pos[i] += u * dt + shift.get(i).copied().unwrap_or(Vector::ZERO);
-            tally.add(i, u.norm2(), accel2[i], true, c.mass);
-        }
+        let on = (self.pool.as_deref(), self.sub.parallel());
+        let s = &self.scratch;
+        let tally = advance(&mut self.sub.particles, n, (&s.source, &s.guard, &s.shift), (dt, c.mass), on);
+        let ps = &self.sub.particles;
         Ok(tally.finish(ps, self.steps, self.time, "non-finite velocity"))
     }
 }

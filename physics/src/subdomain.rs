@@ -10,8 +10,10 @@
 use crate::neighbours::{BlockNeighbours, CellGrid, CellTable, RebuildScratch};
 use crate::particles::{Kind, Particles};
 use eisph_runtime::stage::Blocks;
+use rayon::ThreadPool;
 use rayon::prelude::*;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Default number of particles per block (the unit of parallel work).
 pub const DEFAULT_BLOCK_SIZE: usize = 1024;
@@ -43,6 +45,11 @@ pub struct Subdomain<const D: usize> {
     /// One bit per particle: the cycles of the sort's permutation already applied.
     done: Vec<u64>,
     recv_maps: Vec<Vec<u32>>,
+    /// The rank's worker pool, for the sort (the stages get theirs from the solver); none:
+    /// the global rayon pool.
+    pool: Option<Arc<ThreadPool>>,
+    /// Scratch of the sort: the leaders of its permutation's cycles.
+    leaders: Vec<u32>,
 }
 
 impl<const D: usize> Subdomain<D> {
@@ -69,7 +76,14 @@ impl<const D: usize> Subdomain<D> {
             order: Vec::new(),
             done: Vec::new(),
             recv_maps: Vec::new(),
+            pool: None,
+            leaders: Vec::new(),
         }
+    }
+
+    /// Sorts on `pool` (the rank's workers) instead of the global rayon pool.
+    pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
+        self.pool = Some(pool);
     }
 
     /// Run stages on the rayon pool (default) or on the calling thread only.
@@ -168,6 +182,17 @@ impl<const D: usize> Subdomain<D> {
     /// Sorts the owned particles by (border?, cell, id) and drops the halo. After it,
     /// owned interior particles are `0..n_interior()` and border ones `n_interior()..n_owned()`.
     pub fn sort_owned(&mut self) {
+        match self.pool.clone() {
+            Some(p) if self.parallel => p.install(|| self.sort_owned_here()),
+            _ => self.sort_owned_here(),
+        }
+    }
+
+    /// [`Self::sort_owned`] on the current pool: the keys, the runs' order by id and the
+    /// fields' permutation in parallel, the counting sort's passes on this thread.
+    fn sort_owned_here(&mut self) {
+        // one worker: the fused serial passes (the permutation moves every field in one walk)
+        let parallel = self.parallel && rayon::current_num_threads() > 1;
         self.particles.truncate(self.n_owned);
         let n_cells = self.grid.n_cells();
         self.cell_of.clear();
@@ -176,15 +201,31 @@ impl<const D: usize> Subdomain<D> {
         let border = &self.border_cell;
         let class = |c: u32| -> u32 { u32::from(!border.is_empty() && border[c as usize]) };
         self.keys.clear();
-        self.keys.extend(self.cell_of.iter().map(|&c| class(c) * n_cells as u32 + c));
+        self.keys.par_extend(self.cell_of.par_iter().map(|&c| class(c) * n_cells as u32 + c));
         self.order.clear();
         self.order.resize(self.n_owned, 0);
-        counting_sort(&self.keys, 2 * n_cells, &mut self.counts, &mut self.order, 0);
-        let n_interior = self.keys.iter().filter(|&&k| (k as usize) < n_cells).count();
-        sort_runs_by_id(&mut self.order, &self.cell_of, &self.particles.id);
-        self.particles.permute_in_place(0, &self.order, &mut self.done);
+        if parallel {
+            counting_sort_par(&self.keys, 2 * n_cells, &mut self.counts, &mut self.order, 0);
+        } else {
+            counting_sort(&self.keys, 2 * n_cells, &mut self.counts, &mut self.order, 0);
+        }
+        let n_interior = self.keys.par_iter().filter(|&&k| (k as usize) < n_cells).count();
+        let (cell_of, id) = (&self.cell_of, &self.particles.id);
+        if parallel {
+            self.order
+                .par_chunk_by_mut(|&a, &b| cell_of[a as usize] == cell_of[b as usize])
+                .for_each(|run| sort_run_by_id(run, id));
+        } else {
+            sort_runs_by_id(&mut self.order, cell_of, id);
+        }
+        if parallel {
+            self.particles.permute_in_place_par(0, &self.order, (&mut self.done, &mut self.leaders));
+        } else {
+            self.particles.permute_in_place(0, &self.order, &mut self.done);
+        }
         self.keys.clear();
-        self.keys.extend(self.order.iter().map(|&k| self.cell_of[k as usize]));
+        let (order, cell_of) = (&self.order, &self.cell_of);
+        self.keys.par_extend(order.par_iter().map(|&k| cell_of[k as usize]));
         std::mem::swap(&mut self.keys, &mut self.cell_of);
         self.n_interior = n_interior;
         self.recv_maps.clear();
@@ -195,6 +236,15 @@ impl<const D: usize> Subdomain<D> {
     /// the storage index of each received particle ([`Self::recv_maps`]), so later field
     /// exchanges in the same order land in the right place.
     pub fn attach_halo(&mut self, parts: &[Particles<D>]) {
+        match self.pool.clone() {
+            Some(p) if self.parallel => p.install(|| self.attach_halo_here(parts)),
+            _ => self.attach_halo_here(parts),
+        }
+    }
+
+    /// [`Self::attach_halo`] on the current pool, its sort as [`Self::sort_owned_here`]'s.
+    fn attach_halo_here(&mut self, parts: &[Particles<D>]) {
+        let parallel = self.parallel && rayon::current_num_threads() > 1;
         let base = self.n_owned;
         self.particles.truncate(base);
         let mut offsets = Vec::with_capacity(parts.len() + 1);
@@ -209,9 +259,18 @@ impl<const D: usize> Subdomain<D> {
         self.keys.extend(self.particles.pos[base..].iter().map(|&x| grid.cell_of(x) as u32));
         self.order.clear();
         self.order.resize(self.keys.len(), 0);
-        counting_sort(&self.keys, grid.n_cells(), &mut self.counts, &mut self.order, 0);
-        sort_runs_by_id(&mut self.order, &self.keys, &self.particles.id[base..]);
-        self.particles.permute_in_place(base, &self.order, &mut self.done);
+        let (keys, id) = (&self.keys, &self.particles.id[base..]);
+        if parallel {
+            counting_sort_par(keys, grid.n_cells(), &mut self.counts, &mut self.order, 0);
+            self.order
+                .par_chunk_by_mut(|&a, &b| keys[a as usize] == keys[b as usize])
+                .for_each(|r| sort_run_by_id(r, id));
+            self.particles.permute_in_place_par(base, &self.order, (&mut self.done, &mut self.leaders));
+        } else {
+            counting_sort(keys, grid.n_cells(), &mut self.counts, &mut self.order, 0);
+            sort_runs_by_id(&mut self.order, keys, id);
+            self.particles.permute_in_place(base, &self.order, &mut self.done);
+        }
         self.cell_of.truncate(base);
         self.cell_of.extend(self.order.iter().map(|&t| self.keys[t as usize]));
         // position in the sorted halo of each received particle
@@ -391,6 +450,61 @@ impl<const D: usize> Subdomain<D> {
 }
 
 /// Stable counting sort: `order[k] = offset + i` for the `k`-th smallest key `keys[i]`.
+/// At most this many pieces for [`counting_sort_par`] (its counts are pieces × keys).
+const SORT_PIECES: usize = 4;
+
+/// [`counting_sort`] with the keys in up to [`SORT_PIECES`] pieces on the current pool:
+/// each piece counts its keys, one pass over (key, piece) turns the counts into the first
+/// slot of each piece's keys, then each piece writes its particles' slots. The same stable
+/// order.
+fn counting_sort_par(keys: &[u32], n_keys: usize, counts: &mut Vec<u32>, order: &mut [u32], offset: u32) {
+    let pieces = rayon::current_num_threads().min(SORT_PIECES);
+    if pieces < 2 || keys.len() < 1 << 14 {
+        return counting_sort(keys, n_keys, counts, order, offset);
+    }
+    let piece = keys.len().div_ceil(pieces);
+    counts.clear();
+    counts.resize(pieces * n_keys, 0);
+    counts.par_chunks_mut(n_keys).zip(keys.par_chunks(piece)).for_each(|(h, ks)| {
+        for &k in ks {
+            h[k as usize] += 1;
+        }
+    });
+    let mut first = 0;
+    for k in 0..n_keys {
+        for c in 0..pieces {
+            let n = counts[c * n_keys + k];
+            counts[c * n_keys + k] = first;
+            first += n;
+        }
+    }
+    let out = Slots(order.as_mut_ptr(), order.len());
+    counts.par_chunks_mut(n_keys).zip(keys.par_chunks(piece)).enumerate().for_each(|(c, (h, ks))| {
+        let out = &out;
+        for (o, &k) in ks.iter().enumerate() {
+            let slot = &mut h[k as usize];
+            out.set(*slot as usize, offset + (c * piece + o) as u32);
+            *slot += 1;
+        }
+    });
+}
+
+/// `order` as the pieces of [`counting_sort_par`] write it: each slot by one piece only.
+struct Slots(*mut u32, usize);
+
+// SAFETY: the pieces write disjoint slots (the counts give every key's slots of one piece
+// to that piece alone), and the slice outlives the parallel loop that holds this.
+unsafe impl Sync for Slots {}
+
+impl Slots {
+    #[inline]
+    fn set(&self, slot: usize, value: u32) {
+        assert!(slot < self.1, "a sort slot past the end");
+        // SAFETY: in bounds (above), and no other piece writes this slot (see `Sync`).
+        unsafe { *self.0.add(slot) = value };
+    }
+}
+
 fn counting_sort(keys: &[u32], n_keys: usize, counts: &mut Vec<u32>, order: &mut [u32], offset: u32) {
     counts.clear();
     counts.resize(n_keys + 1, 0);
@@ -416,17 +530,21 @@ fn sort_runs_by_id(order: &mut [u32], cell_of: &[u32], id: &[u64]) {
         while e < order.len() && cell_of[order[e] as usize] == c {
             e += 1;
         }
-        let run = &mut order[s..e];
-        for a in 1..run.len() {
-            let v = run[a];
-            let mut b = a;
-            while b > 0 && id[run[b - 1] as usize] > id[v as usize] {
-                run[b] = run[b - 1];
-                b -= 1;
-            }
-            run[b] = v;
-        }
+        sort_run_by_id(&mut order[s..e], id);
         s = e;
+    }
+}
+
+/// Insertion sort of one run by id.
+fn sort_run_by_id(run: &mut [u32], id: &[u64]) {
+    for a in 1..run.len() {
+        let v = run[a];
+        let mut b = a;
+        while b > 0 && id[run[b - 1] as usize] > id[v as usize] {
+            run[b] = run[b - 1];
+            b -= 1;
+        }
+        run[b] = v;
     }
 }
 
@@ -445,6 +563,21 @@ mod tests {
     use super::*;
     use crate::particles::Particle;
     use crate::vector::Vector;
+
+    #[test]
+    fn the_counting_sort_in_pieces_is_the_serial_stable_sort() {
+        // 50 000 keys of 300 (many equal keys in every piece), on pools of 1 to 5 threads
+        let keys: Vec<u32> = (0..50_000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 7) % 300).collect();
+        let (mut counts, mut serial) = (Vec::new(), vec![0; keys.len()]);
+        counting_sort(&keys, 300, &mut counts, &mut serial, 7);
+        assert!(serial.windows(2).all(|w| (keys[w[0] as usize - 7], w[0]) < (keys[w[1] as usize - 7], w[1])));
+        for threads in 1..=5 {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            let mut pieces = vec![0; keys.len()];
+            pool.install(|| counting_sort_par(&keys, 300, &mut counts, &mut pieces, 7));
+            assert_eq!(pieces, serial, "{threads} threads");
+        }
+    }
 
     #[test]
     fn rebuild_sorts_by_cell_then_id_and_links_dummies() {

@@ -42,6 +42,9 @@
 use crate::error::ExchangeError;
 use crate::exchange::Exchange;
 use crate::params::Params;
+use crate::tally::on_pool;
+use rayon::ThreadPool;
+use rayon::prelude::*;
 
 /// How many sweeps a step takes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -123,6 +126,23 @@ pub fn largest_change(old: &[f64], new: &[f64]) -> f64 {
 /// max |p| [Pa].
 pub fn largest(p: &[f64]) -> f64 {
     p.iter().fold(0.0, |m, p| m.max(p.abs()))
+}
+
+/// [`largest_change`] on a pool (`on`: the pool and whether to use it; max is exact and
+/// ignores order, so the same value).
+pub(crate) fn largest_change_on(on: (Option<&ThreadPool>, bool), old: &[f64], new: &[f64]) -> f64 {
+    on_pool(on, |parallel| {
+        if parallel {
+            old.par_iter().zip(new).map(|(a, b)| (b - a).abs()).reduce(|| 0.0, f64::max)
+        } else {
+            largest_change(old, new)
+        }
+    })
+}
+
+/// [`largest`] on a pool, as [`largest_change_on`].
+pub(crate) fn largest_on(on: (Option<&ThreadPool>, bool), p: &[f64]) -> f64 {
+    on_pool(on, |parallel| if parallel { p.par_iter().map(|p| p.abs()).reduce(|| 0.0, f64::max) } else { largest(p) })
 }
 
 #[cfg(test)]

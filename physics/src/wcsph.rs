@@ -7,8 +7,9 @@ use crate::error::{ExchangeError, SolverError};
 use crate::exchange::{Exchange, Field};
 use crate::neighbours::BlockNeighbours;
 use crate::particles::Kind;
-use crate::solver::{Solver, StepStats, Tally};
+use crate::solver::Solver;
 use crate::stages::{Constants, Wcsph};
+use crate::tally::{StepStats, Tally};
 use crate::vector::Vector;
 use eisph_runtime::stage::Stage;
 

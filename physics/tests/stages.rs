@@ -413,7 +413,7 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     // no walls: the wall guard never acts
     let still = vec![Vector::ZERO; ps.len()];
     let mut p_over_rho2 = Vec::new();
-    eisph_physics::correction::pressure_over_density2(&ps.p, &ps.rho, &mut p_over_rho2);
+    eisph_physics::correction::pressure_over_density2((None, false), &ps.p, &ps.rho, &mut p_over_rho2);
     // from rest (u* = u_n = 0, the output's start) over Δt = 1 the new velocity is the
     // acceleration, bit for bit
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
