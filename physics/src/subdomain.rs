@@ -81,6 +81,16 @@ impl<const D: usize> Subdomain<D> {
         }
     }
 
+    /// Runs `f` on the rank's workers (the calling thread's pool without them, or when not
+    /// parallel: `f`'s parallel iterators then run there): for the rank layer's loops over
+    /// the owned particles.
+    pub fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(p) if self.parallel => p.install(f),
+            _ => f(),
+        }
+    }
+
     /// Sorts on `pool` (the rank's workers) instead of the global rayon pool.
     pub fn set_pool(&mut self, pool: Arc<ThreadPool>) {
         self.pool = Some(pool);
@@ -155,10 +165,16 @@ impl<const D: usize> Subdomain<D> {
     /// Removes the owned particles for which `destination(i)` names another subdomain and
     /// returns them per destination (`targets` of them, indexed as `destination` returns);
     /// the halo is dropped.
-    pub fn take_leavers(&mut self, targets: usize, destination: impl Fn(usize) -> Option<usize>) -> Vec<Particles<D>> {
+    pub fn take_leavers(
+        &mut self,
+        targets: usize,
+        destination: impl Fn(usize) -> Option<usize> + Sync,
+    ) -> Vec<Particles<D>> {
         self.particles.truncate(self.n_owned);
         let mut out: Vec<Particles<D>> = (0..targets).map(|_| Particles::default()).collect();
-        let leaving: Vec<(usize, usize)> = (0..self.n_owned).filter_map(|i| destination(i).map(|t| (i, t))).collect();
+        let n = self.n_owned;
+        let leaving: Vec<(usize, usize)> =
+            self.on_pool(|| (0..n).into_par_iter().filter_map(|i| destination(i).map(|t| (i, t))).collect());
         for &(i, t) in &leaving {
             out[t].push(self.particles.get(i));
         }

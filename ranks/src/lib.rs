@@ -18,6 +18,7 @@ use eisph_physics::particles::{Codec, PackError, Particles, pack_values, unpack_
 use eisph_physics::subdomain::Subdomain;
 use eisph_physics::{Exchange, ExchangeError, Field, Kind, Vector};
 use eisph_runtime::{Comm, CommError, Tag};
+use rayon::prelude::*;
 
 /// Tags of the messages that are not halo fields (those have theirs in
 /// [`eisph_physics::exchange::FIELDS`]).
@@ -293,25 +294,26 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
         let rank = self.comm.rank();
         let n = sub.n_owned();
         let ps = &sub.particles;
-        let mut lost = None;
-        let dest: Vec<Option<usize>> = (0..n)
-            .map(|i| {
-                let g = global.local_coords(ps.pos[i]);
-                if plan.owned.contains(g) {
-                    return None;
-                }
-                let owner = slices.owner(g);
-                let link = plan.link_to(owner);
-                if link.is_none() && owner != rank && lost.is_none() {
-                    lost = Some((ps.id[i], owner));
-                }
-                link
-            })
-            .collect();
-        if let Some((id, owner)) = lost {
-            return Err(ExchangeError::Lost { id, owner, rank });
+        // the link each leaver goes through, or the owner no link reaches (the first such
+        // particle in storage order is the error's)
+        let route = |i: usize| -> Result<Option<usize>, usize> {
+            let g = global.local_coords(ps.pos[i]);
+            if plan.owned.contains(g) {
+                return Ok(None);
+            }
+            let owner = slices.owner(g);
+            match plan.link_to(owner) {
+                None if owner != rank => Err(owner),
+                link => Ok(link),
+            }
+        };
+        let routes: Vec<Result<Option<usize>, usize>> = sub.on_pool(|| (0..n).into_par_iter().map(route).collect());
+        if let Some(i) = sub.on_pool(|| routes.par_iter().position_first(Result::is_err))
+            && let Err(owner) = routes[i]
+        {
+            return Err(ExchangeError::Lost { id: ps.id[i], owner, rank });
         }
-        let leavers = sub.take_leavers(plan.links.len(), |i| dest[i]);
+        let leavers = sub.take_leavers(plan.links.len(), |i| routes[i].ok().flatten());
         self.tally.sent += leavers.iter().map(|p| p.len() as u64).sum::<u64>();
         let outgoing = plan
             .links
