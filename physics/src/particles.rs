@@ -192,12 +192,14 @@ pub fn shrink_slack<T>(v: &mut Vec<T>) {
     }
 }
 
-/// The first index of each cycle of `order` longer than one (in increasing order), with
-/// `done` as one bit per index of scratch.
-fn cycle_leaders(order: &[u32], done: &mut Vec<u64>, leaders: &mut Vec<u32>) {
+/// Marks in `leaders` (one bit per index) the first index of each cycle of `order` longer
+/// than one, with `done` as one bit per index of scratch: two bitmaps, however many cycles.
+fn cycle_leaders(order: &[u32], done: &mut Vec<u64>, leaders: &mut Vec<u64>) {
+    let words = order.len().div_ceil(64);
     done.clear();
-    done.resize(order.len().div_ceil(64), 0);
+    done.resize(words, 0);
     leaders.clear();
+    leaders.resize(words, 0);
     for k in 0..order.len() {
         if done[k / 64] >> (k % 64) & 1 != 0 {
             continue;
@@ -207,7 +209,7 @@ fn cycle_leaders(order: &[u32], done: &mut Vec<u64>, leaders: &mut Vec<u32>) {
         if at == k {
             continue;
         }
-        leaders.push(k as u32);
+        leaders[k / 64] |= 1 << (k % 64);
         while at != k {
             done[at / 64] |= 1 << (at % 64);
             at = order[at] as usize;
@@ -216,18 +218,22 @@ fn cycle_leaders(order: &[u32], done: &mut Vec<u64>, leaders: &mut Vec<u32>) {
 }
 
 /// Permutes `field` (`field[k]` becomes `field[order[k]]`) along the cycles that start at
-/// `leaders`.
-fn follow_cycles<T: Copy>(field: &mut [T], order: &[u32], leaders: &[u32]) {
-    for &k in leaders {
-        let k = k as usize;
-        let first = field[k];
-        let (mut at, mut src) = (k, order[k] as usize);
-        while src != k {
-            field[at] = field[src];
-            at = src;
-            src = order[at] as usize;
+/// the set bits of `leaders`.
+fn follow_cycles<T: Copy>(field: &mut [T], order: &[u32], leaders: &[u64]) {
+    for (w, &word) in leaders.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let k = 64 * w + bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            let first = field[k];
+            let (mut at, mut src) = (k, order[k] as usize);
+            while src != k {
+                field[at] = field[src];
+                at = src;
+                src = order[at] as usize;
+            }
+            field[at] = first;
         }
-        field[at] = first;
     }
 }
 
@@ -343,9 +349,9 @@ macro_rules! particle_fields {
             }
 
             /// [`Self::permute_in_place`] with the fields in parallel: the cycles' leaders
-            /// first (`scratch`: the done bits and the leaders), then each field follows
-            /// them on a worker of its own. The same permutation.
-            pub fn permute_in_place_par(&mut self, start: usize, order: &[u32], (done, leaders): (&mut Vec<u64>, &mut Vec<u32>)) {
+            /// first (`scratch`: the done bits and a bit per leader), then each field
+            /// follows them on a worker of its own. The same permutation.
+            pub fn permute_in_place_par(&mut self, start: usize, order: &[u32], (done, leaders): (&mut Vec<u64>, &mut Vec<u64>)) {
                 cycle_leaders(order, done, leaders);
                 let leaders = &leaders[..];
                 let Self { $($name),* } = self;

@@ -48,8 +48,8 @@ pub struct Subdomain<const D: usize> {
     /// The rank's worker pool, for the sort (the stages get theirs from the solver); none:
     /// the global rayon pool.
     pool: Option<Arc<ThreadPool>>,
-    /// Scratch of the sort: the leaders of its permutation's cycles.
-    leaders: Vec<u32>,
+    /// Scratch of the sort: a bit per leader of its permutation's cycles.
+    leaders: Vec<u64>,
 }
 
 impl<const D: usize> Subdomain<D> {
@@ -325,6 +325,7 @@ impl<const D: usize> Subdomain<D> {
         }
         self.blocks = Vec::new();
         self.done = Vec::new();
+        self.leaders = Vec::new();
     }
 
     /// True when owned particles have no neighbour lists ([`Subdomain::release_lists`]).
@@ -442,8 +443,8 @@ impl<const D: usize> Subdomain<D> {
         let flags = |v: &Vec<bool>| v.capacity();
         let mut m = self.particles.field_bytes();
         m.extend([
-            // the sort permutes in place: one bit per particle
-            ("sort buffer", 8 * self.done.capacity()),
+            // the sort permutes in place: a bit per particle, and one per cycle leader
+            ("sort buffer", 8 * (self.done.capacity() + self.leaders.capacity())),
             (
                 "neighbour lists",
                 self.blocks.iter().map(|b| b.bytes()).sum::<usize>()
