@@ -17,6 +17,7 @@ use crate::setup::Domain;
 use eisph_physics::boundary::SiteWalls;
 use eisph_physics::geometry::Aabb;
 use eisph_physics::{Kind, Params, Particles, Vector};
+use eisph_runtime::pool::on_pool;
 use eisph_runtime::{Comm, CommError};
 use rayon::ThreadPool;
 use rayon::prelude::*;
@@ -289,10 +290,7 @@ impl<const D: usize> Walls<D> {
                 .map(|k| self.survey_range(ps, k * CHUNK..((k + 1) * CHUNK).min(n)))
                 .reduce(Survey::default, Survey::then)
         };
-        match pool {
-            Some(p) => p.install(survey),
-            None => survey(),
-        }
+        on_pool((pool, true), |_| survey())
     }
 
     fn survey_range(&self, ps: &Particles<D>, range: std::ops::Range<usize>) -> Survey {

@@ -28,8 +28,8 @@ use crate::pairs::Pairs;
 use crate::particles::Kind;
 use crate::shifting::ShiftSums;
 use crate::stages::{Constants, PressureGradient};
-use crate::tally::on_pool;
 use crate::vector::Vector;
+use eisph_runtime::pool::on_pool;
 use rayon::ThreadPool;
 use rayon::prelude::*;
 

@@ -9,6 +9,7 @@
 
 use crate::neighbours::{BlockNeighbours, CellGrid, CellTable, RebuildScratch};
 use crate::particles::{Kind, Particles};
+use eisph_runtime::pool::on_pool;
 use eisph_runtime::stage::Blocks;
 use rayon::ThreadPool;
 use rayon::prelude::*;
@@ -85,10 +86,13 @@ impl<const D: usize> Subdomain<D> {
     /// parallel: `f`'s parallel iterators then run there): for the rank layer's loops over
     /// the owned particles.
     pub fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        match &self.pool {
-            Some(p) if self.parallel => p.install(f),
-            _ => f(),
-        }
+        on_pool((self.pool.as_deref(), self.parallel), |_| f())
+    }
+
+    /// `f(self)` on the rank's workers, as [`Self::on_pool`].
+    fn on_own_pool(&mut self, f: impl FnOnce(&mut Self) + Send) {
+        let pool = self.pool.clone();
+        on_pool((pool.as_deref(), self.parallel), |_| f(self));
     }
 
     /// Sorts on `pool` (the rank's workers) instead of the global rayon pool.
@@ -198,10 +202,7 @@ impl<const D: usize> Subdomain<D> {
     /// Sorts the owned particles by (border?, cell, id) and drops the halo. After it,
     /// owned interior particles are `0..n_interior()` and border ones `n_interior()..n_owned()`.
     pub fn sort_owned(&mut self) {
-        match self.pool.clone() {
-            Some(p) if self.parallel => p.install(|| self.sort_owned_here()),
-            _ => self.sort_owned_here(),
-        }
+        self.on_own_pool(Self::sort_owned_here);
     }
 
     /// [`Self::sort_owned`] on the current pool: the keys, the runs' order by id and the
@@ -252,10 +253,7 @@ impl<const D: usize> Subdomain<D> {
     /// the storage index of each received particle ([`Self::recv_maps`]), so later field
     /// exchanges in the same order land in the right place.
     pub fn attach_halo(&mut self, parts: &[Particles<D>]) {
-        match self.pool.clone() {
-            Some(p) if self.parallel => p.install(|| self.attach_halo_here(parts)),
-            _ => self.attach_halo_here(parts),
-        }
+        self.on_own_pool(|s| s.attach_halo_here(parts));
     }
 
     /// [`Self::attach_halo`] on the current pool, its sort as [`Self::sort_owned_here`]'s.
@@ -466,7 +464,6 @@ impl<const D: usize> Subdomain<D> {
     }
 }
 
-/// Stable counting sort: `order[k] = offset + i` for the `k`-th smallest key `keys[i]`.
 /// At most this many pieces for [`counting_sort_par`] (its counts are pieces × keys).
 const SORT_PIECES: usize = 4;
 
@@ -522,6 +519,7 @@ impl Slots {
     }
 }
 
+/// Stable counting sort: `order[k] = offset + i` for the `k`-th smallest key `keys[i]`.
 fn counting_sort(keys: &[u32], n_keys: usize, counts: &mut Vec<u32>, order: &mut [u32], offset: u32) {
     counts.clear();
     counts.resize(n_keys + 1, 0);

@@ -42,7 +42,7 @@
 use crate::error::ExchangeError;
 use crate::exchange::Exchange;
 use crate::params::Params;
-use crate::tally::on_pool;
+use eisph_runtime::pool::on_pool;
 use rayon::ThreadPool;
 use rayon::prelude::*;
 

@@ -1,5 +1,5 @@
-//! A step's figures ([`StepStats`]) and the last part of the correction that every model
-//! shares: x += Δt u for the owned fluid particles with the figures of their new state,
+//! A step's figures ([`StepStats`]) and the last part of the correction that EISPH and ISPH
+//! share: x += Δt u for the owned fluid particles with the figures of their new state,
 //! in fixed chunks on the rank's pool, merged in chunk order, so that the figures are the
 //! same on any number of threads (the kinetic energy is summed chunk by chunk, then over
 //! the chunks in order).
@@ -8,6 +8,7 @@ use crate::error::SolverError;
 use crate::inflow::InflowTally;
 use crate::particles::{Kind, Particles};
 use crate::vector::Vector;
+use eisph_runtime::pool::on_pool;
 use rayon::ThreadPool;
 use rayon::prelude::*;
 
@@ -102,15 +103,6 @@ impl Tally {
         }
         self.bad = self.bad.or(later.bad);
         self
-    }
-}
-
-/// Runs `f` on `pool` (the rayon global pool without one), or on the calling thread when
-/// not `parallel`: `f` gets the flag, to take its parallel or its serial loop.
-pub(crate) fn on_pool<R: Send>((pool, parallel): (Option<&ThreadPool>, bool), f: impl FnOnce(bool) -> R + Send) -> R {
-    match pool {
-        Some(p) if parallel => p.install(|| f(true)),
-        _ => f(parallel),
     }
 }
 

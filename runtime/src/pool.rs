@@ -26,6 +26,16 @@ pub fn pool_cpu_seconds(pool: &ThreadPool) -> f64 {
     pool.broadcast(|_| thread_cpu_seconds()).iter().sum()
 }
 
+/// Runs `f` on `pool` when `parallel` (without a pool: on the calling thread, whose
+/// parallel iterators then use the global rayon pool), or on the calling thread when not;
+/// `f` gets the flag, to take its parallel or its serial loop.
+pub fn on_pool<R: Send>((pool, parallel): (Option<&ThreadPool>, bool), f: impl FnOnce(bool) -> R + Send) -> R {
+    match pool {
+        Some(p) if parallel => p.install(|| f(true)),
+        _ => f(parallel),
+    }
+}
+
 /// Cores this process may run on (its affinity mask), at least 1.
 pub fn available_cores() -> usize {
     std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
