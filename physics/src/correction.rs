@@ -23,7 +23,7 @@
 //! there is the Neumann condition's ρ0 a·n).
 
 use crate::neighbours::BlockNeighbours;
-use crate::outputs::Optional;
+use crate::outputs::{Optional, PerBlock};
 use crate::pairs::Pairs;
 use crate::particles::Kind;
 use crate::shifting::ShiftSums;
@@ -49,9 +49,37 @@ pub fn pressure_over_density2(on: (Option<&ThreadPool>, bool), p: &[f64], rho: &
     });
 }
 
-/// The outputs of [`pressure_acceleration`]: (u, |a|²) and (the guard's cut, the shift).
+/// The outputs of [`pressure_acceleration`]: (u, |a|²) and (the guard's cuts, the shift).
 pub type CorrectionOut<'a, const D: usize> =
-    ((&'a mut [Vector<D>], &'a mut [f64]), (&'a mut [f64], Optional<'a, Vector<D>>));
+    ((&'a mut [Vector<D>], &'a mut [f64]), (PerBlock<'a, GuardCuts>, Optional<'a, Vector<D>>));
+
+/// What the wall guard did in a block of [`pressure_acceleration`] (its figures only, so
+/// one per block rather than a value per particle): how many fluid particles it limited,
+/// and the one whose normal speed it cut most (storage index, the first of equals) with
+/// that cut [m/s].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GuardCuts {
+    pub count: usize,
+    pub most: Option<(usize, f64)>,
+}
+
+impl GuardCuts {
+    /// The guard took `cut` off particle `i`'s normal speed (0: it did nothing).
+    fn add(&mut self, i: usize, cut: f64) {
+        if cut > 0.0 {
+            self.count += 1;
+            if self.most.is_none_or(|(_, most)| cut > most) {
+                self.most = Some((i, cut));
+            }
+        }
+    }
+
+    /// These cuts followed by `later`'s (particles after these).
+    pub fn then(self, later: GuardCuts) -> Self {
+        let later_most = later.most.is_some_and(|(_, m)| self.most.is_none_or(|(_, here)| m > here));
+        GuardCuts { count: self.count + later.count, most: if later_most { later.most } else { self.most } }
+    }
+}
 
 /// Stage 5, first half: the acceleration of fluid particles over the step, −⟨∇p/ρ⟩ (in
 /// the scene's [`PressureGradient`]: the symmetric form from [`pressure_over_density2`],
@@ -59,8 +87,7 @@ pub type CorrectionOut<'a, const D: usize> =
 /// their new velocity u = u* + Δt a. The first output holds the velocity at the start of
 /// the step and receives u (walls and dummies keep theirs, and no other particle's is
 /// read); the second receives |(u − u_n)/Δt|² (0 for walls and dummies), the third the
-/// normal speed the guard took away (0 where it did nothing), the fourth the particle
-/// shift when shifting is on.
+/// block's [`GuardCuts`], the fourth the particle shift when shifting is on.
 ///
 /// Wall guard (no penetration of the wall face): a fluid particle whose new centre
 /// x + Δt u would come closer than dx/2 to the wall particle layer — behind the wall's
@@ -93,12 +120,12 @@ pub fn pressure_acceleration<const D: usize>(
     (p, p_over_rho2): (&[f64], &[f64]),
     vel_star: &[Vector<D>],
     dt: f64,
-    ((vel_out, accel2_out), (guard_out, mut shift_out)): CorrectionOut<'_, D>,
+    ((vel_out, accel2_out), (mut cuts_out, mut shift_out)): CorrectionOut<'_, D>,
 ) {
     let k = &c.kernel;
     let (mut pairs, mut list, mut bodies) = (Pairs::default(), Vec::new(), Vec::new());
+    let mut cuts = GuardCuts::default();
     for (li, i) in nb.range().enumerate() {
-        guard_out[li] = 0.0;
         accel2_out[li] = 0.0;
         if let Some(s) = shift_out.0.as_deref_mut() {
             s[li] = Vector::ZERO;
@@ -139,11 +166,12 @@ pub fn pressure_acceleration<const D: usize>(
         if c.viscosity_in_correction {
             acc += viscous_acceleration(c, &mut pairs, js, vel_star, i);
         }
-        guard_out[li] = if c.moving_walls && nearest_wall.0.is_finite() && moves_unlike(js, kind, vel_star) {
+        let cut = if c.moving_walls && nearest_wall.0.is_finite() && moves_unlike(js, kind, vel_star) {
             guard_each_body(c, (&pairs, js, &mut bodies), kind, vel_star, i, (&mut acc, dt))
         } else {
             guard_one_body(c, (towards_boundary, nearest_wall), vel_star, i, (&mut acc, dt))
         };
+        cuts.add(i, cut);
         let u = vel_star[i] + acc * dt;
         if let (Some(s), Some(out)) = (&c.shifting, shift_out.0.as_deref_mut()) {
             out[li] = order.shift(s, (rho[i], u.norm(), dt), (&pairs.r, js, kind));
@@ -152,6 +180,7 @@ pub fn pressure_acceleration<const D: usize>(
         vel_out[li] = u;
         accel2_out[li] = a.norm2();
     }
+    *cuts_out.slot() = cuts;
 }
 
 /// Whether the boundary neighbours `js` do not all move at one velocity.
@@ -337,6 +366,24 @@ mod tests {
     fn constants(dim: usize) -> (Constants, f64) {
         let p = Params { gradient: PressureGradient::Corrected, ..Params::for_tests() };
         (p.constants(dim), p.dx)
+    }
+
+    #[test]
+    fn guard_cuts_merged_over_blocks_are_those_of_one_scan() {
+        // cuts with ties (the first of equals is the one) and zeros (the guard did nothing)
+        let cut: Vec<f64> =
+            (0..40).map(|i| [0.0, 0.5, 0.0, 2.0, 1.0, 2.0, 0.0, 0.25][i * 7 % 8] * (i % 3) as f64).collect();
+        let mut all = GuardCuts::default();
+        cut.iter().enumerate().for_each(|(i, &c)| all.add(i, c));
+        assert_eq!((all.count, all.most), (cut.iter().filter(|&&c| c > 0.0).count(), Some((5, 4.0))));
+        for size in [1, 3, 7, 40] {
+            let merged = cut.chunks(size).enumerate().fold(GuardCuts::default(), |m, (b, chunk)| {
+                let mut here = GuardCuts::default();
+                chunk.iter().enumerate().for_each(|(k, &c)| here.add(b * size + k, c));
+                m.then(here)
+            });
+            assert_eq!(merged, all, "blocks of {size}");
+        }
     }
 
     /// The lattice sites around the origin within the support, each moved by up to

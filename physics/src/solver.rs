@@ -12,13 +12,13 @@
 //! neighbour search at the end of the step. ISPH replaces the sweeps by a solve
 //! ([`crate::isph`]), WCSPH the whole step ([`crate::wcsph`]).
 
-use crate::correction;
+use crate::correction::{self, GuardCuts};
 use crate::error::{ExchangeError, SolverError};
 use crate::exchange::{Exchange, Field, Local};
 use crate::inflow::{Inflow, InflowTally};
 use crate::isph::{self, Krylov, SolveReport};
 use crate::neighbours::CellGrid;
-use crate::outputs::Optional;
+use crate::outputs::{Optional, PerBlock};
 use crate::params::{Params, PressureModel};
 use crate::particles::{Kind, Particles};
 use crate::piston::MovingWalls;
@@ -48,8 +48,10 @@ pub(crate) struct Scratch<const D: usize> {
     pub(crate) p_next: Vec<f64>,
     /// WCSPH: the acceleration (empty for the other models).
     pub(crate) acc: Vec<Vector<D>>,
-    /// Normal speed the wall guard took from each fluid particle this step.
-    pub(crate) guard: Vec<f64>,
+    /// The wall guard's figures of each block of the correction, and the blocks' first
+    /// particles (one per block, not per particle).
+    pub(crate) guard_cuts: Vec<GuardCuts>,
+    pub(crate) block_starts: Vec<usize>,
     /// Particle shift of each fluid particle this step ([`crate::shifting`]; empty when
     /// shifting is off).
     pub(crate) shift: Vec<Vector<D>>,
@@ -63,9 +65,11 @@ impl<const D: usize> Scratch<D> {
     /// Bytes held by the scratch arrays (capacity).
     fn bytes(&self) -> usize {
         let vectors = [&self.vel_star, &self.acc, &self.shift, &self.x0, &self.u0];
-        let scalars = [&self.source, &self.p_next, &self.guard, &self.rho0];
+        let scalars = [&self.source, &self.p_next, &self.rho0];
         8 * D * vectors.iter().map(|v| v.capacity()).sum::<usize>()
             + 8 * scalars.iter().map(|v| v.capacity()).sum::<usize>()
+            + self.guard_cuts.capacity() * std::mem::size_of::<GuardCuts>()
+            + self.block_starts.capacity() * std::mem::size_of::<usize>()
     }
 }
 
@@ -467,7 +471,6 @@ impl<const D: usize> Solver<D> {
         s.source.resize(n, 0.0);
         s.p_next.resize(n, 0.0);
         s.acc.resize(if wcsph { n } else { 0 }, Vector::ZERO);
-        s.guard.resize(n, 0.0);
         s.shift.resize(if shifting { n } else { 0 }, Vector::ZERO);
         Ok(())
     }
@@ -601,10 +604,15 @@ impl<const D: usize> Solver<D> {
         correction::pressure_over_density2(on, p, rho, &mut s.p_next);
         let (vel_star, p_over_rho2) = (&s.vel_star, &s.p_next);
         let shift = Optional((!s.shift.is_empty()).then_some(&mut s.shift[..]));
+        s.block_starts.clear();
+        s.block_starts.extend(blocks.interior.iter().chain(blocks.border).map(|b| b.range().start));
+        s.guard_cuts.clear();
+        s.guard_cuts.resize(s.block_starts.len(), GuardCuts::default());
+        let cuts = PerBlock::new(&mut s.guard_cuts, &s.block_starts);
         run.run(
             "correct",
             blocks,
-            ((&mut vel[..], &mut s.source[..]), (&mut s.guard[..], shift)),
+            ((&mut vel[..], &mut s.source[..]), (cuts, shift)),
             &|b, out| correction::pressure_acceleration(&c, b, kind, pos, rho, (p, p_over_rho2), vel_star, dt, out),
             None,
         )
@@ -612,7 +620,8 @@ impl<const D: usize> Solver<D> {
         let n = self.sub.n_owned();
         let on = (self.pool.as_deref(), self.sub.parallel());
         let s = &self.scratch;
-        let tally = advance(&mut self.sub.particles, n, (&s.source, &s.guard, &s.shift), (dt, c.mass), on);
+        let cuts = s.guard_cuts.iter().fold(GuardCuts::default(), |all, &b| all.then(b));
+        let tally = advance(&mut self.sub.particles, n, (&s.source, cuts, &s.shift), (dt, c.mass), on);
         let ps = &self.sub.particles;
         Ok(tally.finish(ps, self.steps, self.time, "non-finite velocity"))
     }

@@ -4,6 +4,7 @@
 //! same on any number of threads (the kinetic energy is summed chunk by chunk, then over
 //! the chunks in order).
 
+use crate::correction::GuardCuts;
 use crate::error::SolverError;
 use crate::inflow::InflowTally;
 use crate::particles::{Kind, Particles};
@@ -96,41 +97,28 @@ impl Tally {
         s.max_speed = s.max_speed.max(l.max_speed);
         s.max_accel = s.max_accel.max(l.max_accel);
         s.kinetic_energy += l.kinetic_energy;
-        s.guarded += l.guarded;
-        let later_most = l.guarded_most.is_some_and(|(_, m)| s.guarded_most.is_none_or(|(_, here)| m > here));
-        if later_most {
-            s.guarded_most = l.guarded_most;
-        }
         self.bad = self.bad.or(later.bad);
         self
     }
 }
 
 /// x += Δt u + (the particle shift) for the owned fluid particles `..n`, with the figures of
-/// their new state: |a|² from `accel2`, the wall guard's cut from `guard` (the id of the
-/// one it cut most, the first of equals), and the step's kinetic energy.
+/// their new state: |a|² from `accel2`, the wall guard's from its `cuts` (the id of the
+/// one it cut most), and the step's kinetic energy.
 pub(crate) fn advance<const D: usize>(
     ps: &mut Particles<D>,
     n: usize,
-    (accel2, guard, shift): (&[f64], &[f64], &[Vector<D>]),
+    (accel2, cuts, shift): (&[f64], GuardCuts, &[Vector<D>]),
     (dt, mass): (f64, f64),
     on: (Option<&ThreadPool>, bool),
 ) -> Tally {
     let (kind, vel, id) = (&ps.kind[..n], &ps.vel[..n], &ps.id[..n]);
     let chunk = |(k, pos): (usize, &mut [Vector<D>])| {
         let mut tally = Tally::new(dt);
-        let mut most = 0.0;
         for (o, x) in pos.iter_mut().enumerate() {
             let i = k * CHUNK + o;
             if kind[i] != Kind::Fluid {
                 continue;
-            }
-            if guard[i] > 0.0 {
-                tally.stats.guarded += 1;
-                if guard[i] > most {
-                    most = guard[i];
-                    tally.stats.guarded_most = Some((id[i], most));
-                }
             }
             let u = vel[i];
             *x += u * dt + shift.get(i).copied().unwrap_or(Vector::ZERO);
@@ -146,5 +134,8 @@ pub(crate) fn advance<const D: usize>(
             pos.chunks_mut(CHUNK).enumerate().map(chunk).collect()
         }
     });
-    tallies.into_iter().fold(Tally::new(dt), Tally::then)
+    let mut tally = tallies.into_iter().fold(Tally::new(dt), Tally::then);
+    tally.stats.guarded = cuts.count;
+    tally.stats.guarded_most = cuts.most.map(|(i, cut)| (id[i], cut));
+    tally
 }

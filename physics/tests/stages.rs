@@ -17,9 +17,10 @@ mod common;
 
 use common::*;
 use eisph_physics::Local;
+use eisph_physics::correction::GuardCuts;
 use eisph_physics::geometry::{Aabb, Builder, wall_layers};
 use eisph_physics::lattice::LatticeConstants;
-use eisph_physics::outputs::Optional;
+use eisph_physics::outputs::{Optional, PerBlock};
 use eisph_physics::stages::{self, Constants};
 use eisph_physics::*;
 use std::collections::HashMap;
@@ -417,7 +418,7 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
     // from rest (u* = u_n = 0, the output's start) over Δt = 1 the new velocity is the
     // acceleration, bit for bit
     let acc = run_stage(blocks, n, Vector::ZERO, |bl, out| {
-        let mut guard = vec![0.0; out.len()];
+        let (mut cuts, start) = ([GuardCuts::default()], [bl.range().start]);
         let mut accel2 = vec![0.0; out.len()];
         eisph_physics::correction::pressure_acceleration(
             &c,
@@ -428,9 +429,9 @@ fn pressure_gradient<const D: usize>(kind: KernelKind, hdx: f64, normalise: bool
             (&ps.p, &p_over_rho2),
             &still,
             1.0,
-            ((out, &mut accel2), (&mut guard, Optional(None))),
+            ((out, &mut accel2), (PerBlock::new(&mut cuts, &start), Optional(None))),
         );
-        assert!(guard.iter().all(|&g| g == 0.0));
+        assert_eq!(cuts[0], GuardCuts::default());
     });
     // −(1/ρ)∇p: the symmetric sum is Σ_j m (p_i + p_j)/ρ0² F r_ij = κ b/ρ0 on the lattice.
     let exact = b_vec * (-kappa / RHO0);
