@@ -24,6 +24,9 @@ use rayon::prelude::*;
 /// [`eisph_physics::exchange::FIELDS`]).
 const MIGRATE: Tag = 1;
 const HALO: Tag = 2;
+/// Border particles per chunk of the halo's selection, packing and unpacking on the rank's
+/// workers (the result is that of one pass: chunks are joined in order).
+const HALO_CHUNK: usize = 1024;
 /// Particles handed over when the faces of the slice grid move ([`Decomposed::resplit`]).
 const RESPLIT: Tag = 9;
 
@@ -336,44 +339,65 @@ impl<'c, C: Comm + ?Sized, const D: usize> Decomposed<'c, C, D> {
     }
 
     fn rebuild_halo(&mut self, sub: &mut Subdomain<D>) -> Result<(), ExchangeError> {
-        let hb = self.plan.halo_box;
-        let grid = sub.grid().clone();
-        let n_interior = sub.n_interior();
-        self.send = self.plan.links.iter().map(|_| Vec::new()).collect();
-        for i in n_interior..sub.n_owned() {
-            let c = grid.coords(sub.cell_of()[i] as usize);
-            let mut g = [0usize; D];
-            for k in 0..D {
-                g[k] = c[k] + hb.lo[k];
-            }
-            for (l, link) in self.plan.links.iter().enumerate() {
-                if link.send.contains(g) {
-                    self.send[l].push((i - n_interior) as u32);
+        let (links, hb) = (&self.plan.links, self.plan.halo_box);
+        let (n_interior, n_owned) = (sub.n_interior(), sub.n_owned());
+        // per link, the border particles in its send box in storage order (offsets from
+        // n_interior): chunks of the border on the rank's workers, joined in chunk order
+        let (grid, border_cells) = (sub.grid(), &sub.cell_of()[n_interior..n_owned]);
+        let select = |(c, cells): (usize, &[u32])| -> Vec<Vec<u32>> {
+            let mut lists = vec![Vec::new(); links.len()];
+            for (k, &cell) in cells.iter().enumerate() {
+                let at = grid.coords(cell as usize);
+                let g: [usize; D] = std::array::from_fn(|a| at[a] + hb.lo[a]);
+                for (l, link) in links.iter().enumerate() {
+                    if link.send.contains(g) {
+                        lists[l].push((c * HALO_CHUNK + k) as u32);
+                    }
                 }
             }
-        }
-        let outgoing = self
-            .plan
-            .links
-            .iter()
-            .zip(&self.send)
-            .map(|(l, list)| {
-                let absolute: Vec<u32> = list.iter().map(|&k| k + n_interior as u32).collect();
-                let mut bytes = Vec::with_capacity(list.len() * Particles::<D>::PACKED_SIZE);
-                sub.particles.pack(&absolute, &mut bytes);
-                (l.rank, HALO, bytes)
-            })
-            .collect();
+            lists
+        };
+        let pieces: Vec<Vec<Vec<u32>>> =
+            sub.on_pool(|| border_cells.par_chunks(HALO_CHUNK).enumerate().map(select).collect());
+        self.send = (0..links.len()).map(|l| pieces.iter().flat_map(|p| p[l].iter().copied()).collect()).collect();
+        // each link's message packed in chunks on the workers, then joined
+        let ps = &sub.particles;
+        let pack = |list: &[u32]| -> Vec<u8> {
+            let absolute: Vec<u32> = list.iter().map(|&k| k + n_interior as u32).collect();
+            let mut bytes = Vec::with_capacity(list.len() * Particles::<D>::PACKED_SIZE);
+            ps.pack(&absolute, &mut bytes);
+            bytes
+        };
+        let packed: Vec<Vec<Vec<u8>>> =
+            sub.on_pool(|| self.send.par_iter().map(|list| list.par_chunks(HALO_CHUNK).map(pack).collect()).collect());
+        let outgoing = links.iter().zip(packed).map(|(l, chunks)| (l.rank, HALO, chunks.concat())).collect();
         let got = self.comm.exchange(outgoing, &self.expected(HALO)).map_err(comm_error)?;
-        let mut parts = Vec::with_capacity(got.len());
-        for bytes in &got {
+        // and each message unpacked in chunks (the first message that does not decode, in
+        // link order, is the error, as in one pass)
+        let chunk_bytes = HALO_CHUNK * Particles::<D>::PACKED_SIZE;
+        let unpack = |bytes: &[u8]| -> Result<Particles<D>, PackError> {
             let mut p = Particles::default();
-            p.unpack_append(bytes).map_err(bad("halo particles"))?;
-            parts.push(p);
+            p.unpack_append(bytes).map(|_| p)
+        };
+        let unpacked: Vec<Vec<Result<Particles<D>, PackError>>> =
+            sub.on_pool(|| got.par_iter().map(|bytes| bytes.par_chunks(chunk_bytes).map(unpack).collect()).collect());
+        // the chunks are the halo's parts as they are (its sort does not depend on how the
+        // received particles are grouped); a link's map is its chunks' maps in order
+        let (mut parts, mut per_link) = (Vec::new(), Vec::with_capacity(got.len()));
+        for (bytes, chunks) in got.iter().zip(unpacked) {
+            if bytes.len() % Particles::<D>::PACKED_SIZE != 0 {
+                // the whole message's length in the error, as one pass reports it
+                unpack(bytes).map_err(bad("halo particles"))?;
+            }
+            per_link.push(chunks.len());
+            for c in chunks {
+                parts.push(c.map_err(bad("halo particles"))?);
+            }
         }
         sub.attach_halo(&parts);
         let base = sub.n_owned() as u32;
-        self.recv = sub.recv_maps().iter().map(|m| m.iter().map(|&k| k - base).collect()).collect();
+        let mut maps = sub.recv_maps().iter();
+        self.recv = per_link.iter().map(|&n| maps.by_ref().take(n).flatten().map(|&k| k - base).collect()).collect();
         Ok(())
     }
 
