@@ -2,6 +2,8 @@
 //!
 //! - a particle crossing a column cut and a y-cut at once lands on the right rank exactly
 //!   once, and every other particle stays where it was;
+//! - a particle that moved past every neighbour's slice is lost: its rank names the first
+//!   such in storage order and where it went, and the other ranks stop instead of waiting;
 //! - in the trace of a 2-rank run, every exchanging stage sends after its border blocks,
 //!   with interior tasks of the same stage and step;
 //! - over a network slower than an interior task (a gate on events, not a delay), every
@@ -84,6 +86,39 @@ fn particle_crossing_a_column_and_a_y_cut_lands_once() {
     assert_eq!(holders, vec![3], "exactly once, on the owner of cell (2, 2)");
     let total: usize = owners.iter().map(|(_, ids)| ids.len()).sum();
     assert_eq!(total, 4 * 4 * 2 + 1, "particle count conserved");
+}
+
+/// A particle that moved past every neighbour's slice in one step is lost: its rank names
+/// the first such particle in storage order and the rank that owns where it went, and the
+/// ranks around it stop with an error instead of waiting for its messages.
+#[test]
+fn a_particle_past_every_neighbour_is_lost_and_named() {
+    let global = CellGrid::<3>::from_box(Vector::ZERO, 1.0, [0; 3], [4, 4, 2]);
+    // three columns, x in [0, 1), [1, 2), [2, 4): rank 0 borders rank 1 only
+    let slices = SliceGrid::from_cuts([4, 4, 2], vec![0, 1, 2, 4], vec![vec![0, 4]; 3]).unwrap();
+    let results = run_ranks(3, |mut comm| {
+        let rank = comm.rank();
+        let mine = owned_part(&particles(), &global, &slices, rank);
+        let mut sub = Subdomain::new(mine, global.clone());
+        let (grid, border) = layout(&global, &slices.plan(rank));
+        sub.set_layout(grid, border);
+        let mut ex = Decomposed::new(&mut comm, slices.clone(), global.clone());
+        ex.redistribute(&mut sub).unwrap();
+        let mut first = None;
+        if rank == 0 {
+            // two of its particles into column 2, the later one in storage order first
+            for i in [sub.n_owned() - 1, 1] {
+                sub.particles.pos[i] = Vector([2.5, 0.5, 0.5]);
+                first = Some(sub.particles.id[i]);
+            }
+        }
+        (first, ex.redistribute(&mut sub))
+    });
+    let (first, lost) = &results[0];
+    assert_eq!(*lost, Err(ExchangeError::Lost { id: first.expect("rank 0 moved two"), owner: 2, rank: 0 }));
+    for (rank, (_, r)) in results.iter().enumerate().skip(1) {
+        assert!(r.is_err(), "rank {rank} should stop with its neighbour gone: {r:?}");
+    }
 }
 
 /// In a real 2-rank run, every stage that exchanges does so in the overlapped form: its
