@@ -105,6 +105,11 @@ enum Command {
         /// the reference's span, cut to the simulated time).
         #[arg(long, value_delimiter = ',', value_name = "T0,T1", allow_hyphen_values = true)]
         window: Option<Vec<f64>>,
+        /// Width of the centred moving average the first peaks are taken of, in the
+        /// reference's time units (default 0.05, a tenth of the impact window; 0: the raw
+        /// samples). For references in seconds, as SPHERIC Test 2's, 0.01 is a 10 ms mean.
+        #[arg(long, value_name = "WIDTH", allow_hyphen_values = true)]
+        peak_smoothing: Option<f64>,
         /// Output folder (default: out/<scene name>-study).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -493,7 +498,7 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             say!("output in {}", out.display());
             Ok(())
         }
-        Command::Study { scene, vary, error, window, out, ranks, threads, quiet } => {
+        Command::Study { scene, vary, error, window, peak_smoothing, out, ranks, threads, quiet } => {
             let metric: eisph::study::Metric =
                 error.parse().map_err(|m: String| check::CheckError::new("--error", m))?;
             let window = match window.as_deref() {
@@ -511,7 +516,8 @@ fn execute(cli: Cli) -> anyhow::Result<()> {
             let out = out.unwrap_or_else(|| eisph::study::default_out(&scene));
             let limits = Limits::of_machine()?;
             let cfg = eisph::study::StudyConfig { ranks, threads, progress: !quiet, limits };
-            let Some(outcomes) = eisph::study::study(&scene, &vary, &metric, window, &out, &cfg)? else {
+            let pressure = eisph::study::PressureOptions { window, peak_smoothing };
+            let Some(outcomes) = eisph::study::study(&scene, &vary, &metric, pressure, &out, &cfg)? else {
                 return Ok(());
             };
             for o in &outcomes {

@@ -1,6 +1,6 @@
 //! `eisph study` as a user runs it: a grid of variants of a shipped case, each measured
 //! against the case's reference, written to study.csv and pareto.png; bad `--vary`,
-//! `--error` or `--window` input exits with 2 before anything runs.
+//! `--error`, `--window` or `--peak-smoothing` input exits with 2 before anything runs.
 
 mod common;
 
@@ -251,6 +251,15 @@ fn pressure_study_measures_every_sensor_against_de_courcy() {
     assert_eq!((number(r, "P2_t0"), number(r, "P2_t1")), (2.4, 2.9));
     assert_eq!(number(r, "error"), number(r, "P2_rms"));
     std::fs::remove_dir_all(&out).ok();
+
+    // without the moving average the first peaks are the raw samples': De Courcy's P1
+    // maximum, 2.590 at 2.416
+    let out = study_with(case, "dx=0.03,end_time=0.75", &["--error", "pressure:P1", "--peak-smoothing", "0"], "raw");
+    let r = &read_csv(&out.join("study.csv"))[0];
+    let (peak, at) = (number(r, "P1_ref_peak"), number(r, "P1_ref_peak_time"));
+    assert!((peak - 2.5903).abs() < 1e-3 && (at - 2.4163).abs() < 1e-3, "raw reference peak {peak} at {at}");
+    assert!(number(r, "P1_peak").is_finite() && number(r, "P1_peak") > 1.0, "{}", number(r, "P1_peak"));
+    std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]
@@ -272,6 +281,8 @@ fn bad_pressure_error_or_window_exits_2_before_running() {
         (marrone, &["--error", "pressure:P1", "--window", "2.9,2.5"], &["--window", "T0 < T1"]),
         (marrone, &["--error", "pressure:P1", "--window", "2.5"], &["--window", "T0,T1"]),
         (marrone, &["--error", "front", "--window", "2.5,2.9"], &["--window", "--error pressure only"]),
+        (marrone, &["--error", "pressure:P1", "--peak-smoothing", "-0.01"], &["--peak-smoothing", "-0.01", "≥ 0"]),
+        (marrone, &["--error", "front", "--peak-smoothing", "0.01"], &["--peak-smoothing", "--error pressure only"]),
         (marrone, &["--error", "pressure:"], &["--error", "gauge name"]),
     ] {
         let mut args = vec!["study", case, "--vary", "dx=0.03,end_time=0.75", "--out", out_arg];

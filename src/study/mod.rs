@@ -340,14 +340,23 @@ pub struct Outcome {
     pub failure: String,
 }
 
+/// What `--error pressure` compares, both in the reference's time units: the window
+/// (`--window T0,T1`, default the reference's span) and the width of the moving average
+/// the first peaks are taken of (`--peak-smoothing`, default
+/// [`crate::pressure_error::PeakRule`]'s 0.05; 0: the raw samples).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PressureOptions {
+    pub window: Option<(f64, f64)>,
+    pub peak_smoothing: Option<f64>,
+}
+
 /// Runs the study on `ranks` ranks (or under MPI) and writes `study.csv` and `pareto.png`
-/// into `out`; rank 0 returns the outcomes. `window` (reference time units) is for the
-/// pressure measure only.
+/// into `out`; rank 0 returns the outcomes. `pressure` is for the pressure measure only.
 pub fn study(
     path: &Path,
     vary: &[String],
     metric: &Metric,
-    window: Option<(f64, f64)>,
+    pressure: PressureOptions,
     out: &Path,
     cfg: &StudyConfig,
 ) -> Result<Option<Vec<Outcome>>, StudyError> {
@@ -359,8 +368,12 @@ pub fn study(
     for s in &scenes {
         crate::preflight::scene(s, &cfg.limits, None)?;
     }
-    if window.is_some() && !matches!(metric, Metric::Pressure(_)) {
-        return Err(StudyError::Input { option: "--window", message: "applies to --error pressure only".into() });
+    for (option, given) in
+        [("--window", pressure.window.is_some()), ("--peak-smoothing", pressure.peak_smoothing.is_some())]
+    {
+        if given && !matches!(metric, Metric::Pressure(_)) {
+            return Err(StudyError::Input { option, message: "applies to --error pressure only".into() });
+        }
     }
     let measure = match metric {
         Metric::Auto if front_gauge(&scenes[0]).is_some() => Measure::Front,
@@ -386,7 +399,7 @@ pub fn study(
         }
         Metric::Pressure(gauge) => {
             let labelled: Vec<(String, &Scene)> = combos.iter().map(|o| label(o).join(" ")).zip(&scenes).collect();
-            Measure::Pressure(pressure::targets(&scenes[0], gauge.as_deref(), window, &labelled)?)
+            Measure::Pressure(pressure::targets(&scenes[0], gauge.as_deref(), pressure, &labelled)?)
         }
     };
     std::fs::create_dir_all(out)

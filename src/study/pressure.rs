@@ -2,7 +2,7 @@
 //! module docs of `study`). Here: which gauges, checked before anything runs; their
 //! series, sampled as `eisph run` samples them; their figures and study.csv columns.
 
-use super::StudyError;
+use super::{PressureOptions, StudyError};
 use crate::gauges::{Gauges, Scale, read_reference};
 use crate::pressure_error::{PeakRule, PressureError, pressure_error};
 use crate::scene::{Gauge, GaugeKind, Scene};
@@ -17,6 +17,8 @@ pub(super) struct Target {
     scale: Scale,
     /// The asked window in the reference's time units (default: the reference's span).
     window: (f64, f64),
+    /// How the first peaks are found (`--peak-smoothing`).
+    peak: PeakRule,
     /// The reference's value axis, for the plot.
     pub(super) unit: String,
 }
@@ -32,9 +34,10 @@ fn bad(option: &'static str, message: String) -> StudyError {
 pub(super) fn targets(
     scene: &Scene,
     gauge: Option<&str>,
-    window: Option<(f64, f64)>,
+    options: PressureOptions,
     variants: &[(String, &Scene)],
 ) -> Result<Vec<Target>, StudyError> {
+    let window = options.window;
     let with_reference = |g: &&Gauge| g.kind == GaugeKind::Pressure && g.reference.is_some();
     let names = || {
         let names: Vec<&str> = scene.gauges.iter().filter(with_reference).map(|g| g.name.as_str()).collect();
@@ -77,6 +80,11 @@ pub(super) fn targets(
     {
         return Err(bad("--window", format!("{t0},{t1}: want finite T0 < T1")));
     }
+    let peak = match options.peak_smoothing {
+        None => PeakRule::default(),
+        Some(w) if w.is_finite() && w >= 0.0 => PeakRule { smoothing: w, ..PeakRule::default() },
+        Some(w) => return Err(bad("--peak-smoothing", format!("{w}: want a finite width ≥ 0"))),
+    };
     let dir = scene.resolve(Path::new(""));
     let (rho0, g) = (scene.fluid.density_kg_m3, scene.fluid.gravity_m_s2);
     chosen
@@ -118,7 +126,7 @@ pub(super) fn targets(
                 Some(l) => format!("p/(ρ0 g L), L = {l} m"),
                 None => "Pa".to_string(),
             };
-            Ok(Target { name: name.clone(), reference, scale, window, unit })
+            Ok(Target { name: name.clone(), reference, scale, window, peak, unit })
         })
         .collect()
 }
@@ -138,7 +146,7 @@ pub(super) fn figures<const D: usize>(targets: &[Target], gauges: &Gauges<D>) ->
         .enumerate()
         .map(|(k, t)| {
             let sim: Vec<(f64, f64)> = gauges.series(k).into_iter().map(|p| t.scale.apply(p)).collect();
-            pressure_error(&sim, &t.reference, t.window, &PeakRule::default())
+            pressure_error(&sim, &t.reference, t.window, &t.peak)
         })
         .collect()
 }
