@@ -19,8 +19,9 @@
 //!   the error grows with resolution and says nothing about cost against accuracy. The
 //!   shift (`lead`) and the unshifted mean |ΔZ| (`secondary`) are in study.csv;
 //! - `pressure:NAME`: the pressure gauge NAME against its reference, by
-//!   [`crate::pressure_error`] — RMS difference, first peak (value and time, of a 0.05-wide
-//!   moving average inside the first impact window) of both, and correlation — in the
+//!   [`crate::pressure_error`] — RMS difference, first peak (value and time, of a moving
+//!   average inside the first impact window, 0.05 wide unless `--peak-smoothing` says
+//!   otherwise) of both, and correlation — in the
 //!   reference's units (its `scaling`: p/(ρ0 g H) against t √(g/H) for De Courcy's
 //!   sensors). The gauge is sampled as `eisph run` samples it (sensor-face average when it
 //!   has `sensor_diameter_m`) at the scene's gauge interval. The window is `--window
