@@ -248,9 +248,10 @@ impl<const D: usize> Subdomain<D> {
         self.recv_maps.clear();
     }
 
-    /// Appends the halo particles received from each neighbour (`parts[l]` from link `l`,
-    /// in the sender's storage order) and sorts the halo by (cell, id). Records, per link,
-    /// the storage index of each received particle ([`Self::recv_maps`]), so later field
+    /// Appends the halo particles received from the neighbours, in parts (a link's message
+    /// or consecutive pieces of one, each in the sender's storage order), and sorts the halo
+    /// by (cell, id), which does not depend on how they are grouped. Records, per part, the
+    /// storage index of each received particle ([`Self::recv_maps`]), so later field
     /// exchanges in the same order land in the right place.
     pub fn attach_halo(&mut self, parts: &[Particles<D>]) {
         self.on_own_pool(|s| s.attach_halo_here(parts));
@@ -297,8 +298,8 @@ impl<const D: usize> Subdomain<D> {
             (0..parts.len()).map(|l| at[offsets[l]..offsets[l + 1]].iter().map(|&k| base + k).collect()).collect();
     }
 
-    /// Per link of the last [`Self::attach_halo`], the storage indices of the particles
-    /// received from it, in the order they were sent.
+    /// Per part of the last [`Self::attach_halo`], the storage indices of its particles, in
+    /// the order they were sent.
     pub fn recv_maps(&self) -> &[Vec<u32>] {
         &self.recv_maps
     }
@@ -441,7 +442,7 @@ impl<const D: usize> Subdomain<D> {
         let flags = |v: &Vec<bool>| v.capacity();
         let mut m = self.particles.field_bytes();
         m.extend([
-            // the sort permutes in place: a bit per particle, and one per cycle leader
+            // the sort permutes in place: two bits per particle (done, and cycle leader)
             ("sort buffer", 8 * (self.done.capacity() + self.leaders.capacity())),
             (
                 "neighbour lists",
