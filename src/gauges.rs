@@ -4,7 +4,7 @@
 use crate::output::write_atomic;
 use crate::plot::{Figure, HeatMap, Series, write_heat_map, write_png};
 use crate::reference;
-use crate::scene::{Gauge, GaugeKind, ReferenceFormat, Scene};
+use crate::scene::{Gauge, GaugeKind, ReferenceFormat, Sampling, Scene};
 use crate::setup::Domain;
 use eisph_physics::Kind;
 use eisph_physics::particles::Codec;
@@ -111,6 +111,41 @@ struct Probe<const D: usize> {
     max_depth: Vec<f64>,
     /// Run-up: the highest fluid elevation so far (NaN before any fluid came).
     peak: f64,
+    /// Gauges that report their interval's mean: the sums since the last row.
+    mean: Option<Mean>,
+}
+
+/// The Δt-weighted sums of an interval-mean gauge's values since its last row, column by
+/// column; a step whose value is NaN (no fluid to read) does not count.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Mean {
+    sums: Vec<f64>,
+    weights: Vec<f64>,
+}
+
+impl Mean {
+    fn add(&mut self, dt: f64, values: &[f64]) {
+        if self.sums.len() != values.len() {
+            (self.sums, self.weights) = (vec![0.0; values.len()], vec![0.0; values.len()]);
+        }
+        for ((s, w), v) in self.sums.iter_mut().zip(&mut self.weights).zip(values) {
+            if !v.is_nan() {
+                *s += dt * v;
+                *w += dt;
+            }
+        }
+    }
+
+    /// Puts the means into `values` (a column without a counted step keeps its value) and
+    /// starts the next interval.
+    fn close(&mut self, values: &mut [f64]) {
+        for ((v, s), w) in values.iter_mut().zip(&self.sums).zip(&self.weights) {
+            if *w > 0.0 {
+                *v = s / w;
+            }
+        }
+        *self = Mean::default();
+    }
 }
 
 fn vector<const D: usize>(v: &[f64]) -> Vector<D> {
@@ -126,13 +161,17 @@ fn axes(d: usize) -> &'static [&'static str] {
     if d == 2 { &["x", "z"] } else { &["x", "y", "z"] }
 }
 
-/// What a checkpoint keeps of the gauges: every row so far, and each gauge's running peak
-/// (run-up) and largest depths (inundation).
+/// What a checkpoint keeps of the gauges: every row so far, each gauge's running peak
+/// (run-up) and largest depths (inundation), and the interval-mean gauges' sums.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct GaugeState {
     rows: Vec<(f64, Vec<f64>)>,
     peaks: Vec<f64>,
     max_depth: Vec<Vec<f64>>,
+    /// The interval-mean gauges' sums since the last row (empty in checkpoints of builds
+    /// before them: the interval then starts again).
+    #[serde(default)]
+    means: Vec<Option<Mean>>,
 }
 
 /// The gauges of a run and their recorded series.
@@ -167,6 +206,7 @@ impl<const D: usize> Gauges<D> {
                     max_depth: plan.map_or(Vec::new(), |p| vec![0.0; p.n_cells()]),
                     plan,
                     peak: f64::NAN,
+                    mean: (g.sampling() == Sampling::Mean).then(Mean::default),
                 }
             })
             .collect();
@@ -217,6 +257,11 @@ impl<const D: usize> Gauges<D> {
 
     /// This subdomain's part of every gauge (see [`LocalPart`]).
     pub fn local_part(&self, solver: &Solver<D>) -> LocalPart<D> {
+        self.part(solver, false)
+    }
+
+    /// This subdomain's part of every gauge, or (`means_only`) of the interval-mean ones.
+    fn part(&self, solver: &Solver<D>, means_only: bool) -> LocalPart<D> {
         let c = solver.constants();
         let sub = &solver.sub;
         let mut part = LocalPart::default();
@@ -224,24 +269,28 @@ impl<const D: usize> Gauges<D> {
             let (mut front, mut top) = (f64::NAN, f64::NAN);
             let mut samples = Vec::new();
             let mut cells = Vec::new();
-            match p.def.kind {
-                GaugeKind::Front => front = probes::front(sub, p.def.max_height_m).unwrap_or(f64::NAN),
-                GaugeKind::WaterLevel | GaugeKind::FlowDepth => samples = probes::near(sub, c, Region::Vertical(p.at)),
-                GaugeKind::Velocity => samples = probes::near(sub, c, Region::Point(p.at)),
-                GaugeKind::Pressure => {
+            let kind = if means_only && p.mean.is_none() { None } else { Some(p.def.kind) };
+            match kind {
+                None => {}
+                Some(GaugeKind::Front) => front = probes::front(sub, p.def.max_height_m).unwrap_or(f64::NAN),
+                Some(GaugeKind::WaterLevel) | Some(GaugeKind::FlowDepth) => {
+                    samples = probes::near(sub, c, Region::Vertical(p.at))
+                }
+                Some(GaugeKind::Velocity) => samples = probes::near(sub, c, Region::Point(p.at)),
+                Some(GaugeKind::Pressure) => {
                     let region = match (p.normal, p.def.sensor_diameter_m) {
                         (Some(_), Some(d)) => Region::Ball(p.at, c.kernel.support() + 0.5 * d),
                         _ => Region::Point(p.at),
                     };
                     samples = probes::near(sub, c, region);
                 }
-                GaugeKind::Force => samples = probes::near(sub, c, Region::Box(p.lo, p.hi)),
-                GaugeKind::Runup => {
+                Some(GaugeKind::Force) => samples = probes::near(sub, c, Region::Box(p.lo, p.hi)),
+                Some(GaugeKind::Runup) => {
                     if let Some((z, x)) = probes::highest_in(sub, p.lo, p.hi) {
                         (top, front) = (z, x);
                     }
                 }
-                GaugeKind::Inundation => {
+                Some(GaugeKind::Inundation) => {
                     cells = p.plan.as_ref().map_or(Vec::new(), |g| probes::plan_cells(sub, g));
                 }
             }
@@ -255,8 +304,63 @@ impl<const D: usize> Gauges<D> {
 
     /// Evaluates every gauge from the parts of all subdomains (in any order) and records
     /// the row for `time`. Samples are put in id order first and the extrema are max/min
-    /// reductions, so the values do not depend on the decomposition.
-    pub fn record(&mut self, time: f64, parts: Vec<LocalPart<D>>, c: &eisph_physics::stages::Constants, dx: f64) {
+    /// reductions, so the values do not depend on the decomposition. A gauge that reports
+    /// its interval's mean ([`Sampling::Mean`]) records the mean of the steps
+    /// [`Self::accumulate`]d since the last row and of this one, the end of a step of `dt`
+    /// (`None`: the run's first row, the value now).
+    pub fn record(
+        &mut self,
+        time: f64,
+        dt: Option<f64>,
+        parts: Vec<LocalPart<D>>,
+        c: &eisph_physics::stages::Constants,
+        dx: f64,
+    ) {
+        let mut values = self.evaluate(parts, c, dx, false);
+        for (p, v) in self.probes.iter_mut().zip(&mut values) {
+            if let Some(mean) = p.mean.as_mut() {
+                if let Some(dt) = dt {
+                    mean.add(dt, v);
+                }
+                mean.close(v);
+            }
+        }
+        self.rows.push((time, values.concat()));
+    }
+
+    /// Whether any gauge reports its interval's mean: the run then evaluates those gauges
+    /// after every step ([`Self::mean_part`], [`Self::accumulate`]).
+    pub fn averages(&self) -> bool {
+        self.probes.iter().any(|p| p.mean.is_some())
+    }
+
+    /// This subdomain's part of the gauges that report their interval's mean (the others'
+    /// entries are empty).
+    pub fn mean_part(&self, solver: &Solver<D>) -> LocalPart<D> {
+        self.part(solver, true)
+    }
+
+    /// Adds the values of the interval-mean gauges after a step of `dt` to their running
+    /// sums, for a step that records no row; [`Self::record`] takes the mean.
+    pub fn accumulate(&mut self, dt: f64, parts: Vec<LocalPart<D>>, c: &eisph_physics::stages::Constants, dx: f64) {
+        let values = self.evaluate(parts, c, dx, true);
+        for (p, v) in self.probes.iter_mut().zip(&values) {
+            if let Some(mean) = p.mean.as_mut() {
+                mean.add(dt, v);
+            }
+        }
+    }
+
+    /// Every gauge's values from the parts of all subdomains, gauge by gauge (`means_only`:
+    /// only those of the interval-mean gauges, the others empty, and no running peak or
+    /// depth moves).
+    fn evaluate(
+        &mut self,
+        parts: Vec<LocalPart<D>>,
+        c: &eisph_physics::stages::Constants,
+        dx: f64,
+        means_only: bool,
+    ) -> Vec<Vec<f64>> {
         let n = self.probes.len();
         let mut samples: Vec<Vec<probes::Sample<D>>> = vec![Vec::new(); n];
         let mut fronts = vec![f64::NAN; n];
@@ -280,8 +384,13 @@ impl<const D: usize> Gauges<D> {
             }
         }
         let (z0, z1) = self.z_range;
-        let mut values = Vec::new();
+        let mut all = Vec::with_capacity(n);
         for (k, p) in self.probes.iter_mut().enumerate() {
+            let mut values = Vec::new();
+            if means_only && p.mean.is_none() {
+                all.push(values);
+                continue;
+            }
             let s = probes::canonical(std::mem::take(&mut samples[k]));
             match p.def.kind {
                 GaugeKind::Front => values.push(fronts[k]),
@@ -318,14 +427,15 @@ impl<const D: usize> Gauges<D> {
                     values.push(wet as f64 * cell_area);
                 }
             }
+            all.push(values);
         }
-        self.rows.push((time, values));
+        all
     }
 
     /// Evaluates every gauge of a single subdomain now and records the row.
     pub fn sample(&mut self, solver: &Solver<D>) {
         let part = self.local_part(solver);
-        self.record(solver.time(), vec![part], solver.constants(), solver.params().dx);
+        self.record(solver.time(), None, vec![part], solver.constants(), solver.params().dx);
     }
 
     /// The recorded series of CSV column `k`.
@@ -396,6 +506,7 @@ impl<const D: usize> Gauges<D> {
             rows: self.rows.clone(),
             peaks: self.probes.iter().map(|p| p.peak).collect(),
             max_depth: self.probes.iter().map(|p| p.max_depth.clone()).collect(),
+            means: self.probes.iter().map(|p| p.mean.clone()).collect(),
         }
     }
 
@@ -408,9 +519,15 @@ impl<const D: usize> Gauges<D> {
         let fits = state.peaks.len() == n
             && state.max_depth.iter().zip(&self.probes).all(|(m, p)| m.len() == p.max_depth.len())
             && state.max_depth.len() == n
-            && state.rows.iter().all(|(_, v)| v.len() == widths);
+            && state.rows.iter().all(|(_, v)| v.len() == widths)
+            && (state.means.is_empty()
+                || state.means.len() == n
+                    && state.means.iter().zip(&self.probes).all(|(m, p)| m.is_some() == p.mean.is_some()));
         if !fits {
             return Ok(false);
+        }
+        for (p, m) in self.probes.iter_mut().zip(state.means) {
+            p.mean = m;
         }
         for ((p, peak), depth) in self.probes.iter_mut().zip(state.peaks).zip(state.max_depth) {
             (p.peak, p.max_depth) = (peak, depth);

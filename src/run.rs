@@ -479,36 +479,54 @@ impl<'a, const D: usize> GaugeSampler<'a, D> {
         Self { gauges, schedule: Schedule::new(interval), out: None }
     }
 
-    fn sample<C: Comm + ?Sized>(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+    /// Gathers every gauge's part on rank 0 and records a row there; `dt`: the step just
+    /// taken (`None` at the start), which the interval-mean gauges count.
+    fn sample<C: Comm + ?Sized>(&mut self, run: &mut Run<'_, C, D>, dt: Option<f64>) -> Result<(), RunError> {
         if self.gauges.is_empty() {
             return Ok(());
         }
         let part = self.gauges.local_part(&run.solver).encode();
-        if let Some(parts) = run.comm().gather(part)? {
-            let parts = parts
-                .iter()
-                .map(|b| {
-                    LocalPart::decode(b).ok_or_else(|| RunError::Invariant("gathering gauges: bad message".into()))
-                })
-                .collect::<Result<Vec<_>, _>>()?;
+        if let Some(parts) = Self::gather(run, part)? {
             let s = &run.solver;
-            self.gauges.record(s.time(), parts, s.constants(), s.params().dx);
+            self.gauges.record(s.time(), dt, parts, s.constants(), s.params().dx);
             if let Some(out) = self.out {
                 self.gauges.append_csv(out)?;
             }
         }
         Ok(())
     }
+
+    /// After a step that records no row: the interval-mean gauges count it.
+    fn accumulate<C: Comm + ?Sized>(&mut self, run: &mut Run<'_, C, D>, dt: f64) -> Result<(), RunError> {
+        let part = self.gauges.mean_part(&run.solver).encode();
+        if let Some(parts) = Self::gather(run, part)? {
+            let s = &run.solver;
+            self.gauges.accumulate(dt, parts, s.constants(), s.params().dx);
+        }
+        Ok(())
+    }
+
+    /// Every rank's part on rank 0 (`None` elsewhere).
+    fn gather<C: Comm + ?Sized>(run: &mut Run<'_, C, D>, part: Vec<u8>) -> Result<Option<Vec<LocalPart<D>>>, RunError> {
+        let Some(parts) = run.comm().gather(part)? else { return Ok(None) };
+        let parts = parts
+            .iter()
+            .map(|b| LocalPart::decode(b).ok_or_else(|| RunError::Invariant("gathering gauges: bad message".into())))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Some(parts))
+    }
 }
 
 impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for GaugeSampler<'_, D> {
     fn start(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
-        self.sample(run)
+        self.sample(run, None)
     }
 
-    fn after_step(&mut self, run: &mut Run<'_, C, D>, _: &StepStats) -> Result<Control, RunError> {
+    fn after_step(&mut self, run: &mut Run<'_, C, D>, stats: &StepStats) -> Result<Control, RunError> {
         if self.schedule.due(run.solver.time()) {
-            self.sample(run)?;
+            self.sample(run, Some(stats.dt))?;
+        } else if self.gauges.averages() {
+            self.accumulate(run, stats.dt)?;
         }
         Ok(Control::Continue)
     }

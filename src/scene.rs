@@ -613,14 +613,37 @@ pub struct Gauge {
     /// Inundation: a cell counts as inundated when deeper than this (default 0.05 m).
     #[serde(default)]
     pub min_depth_m: Option<f64>,
+    /// Pressure, force, velocity: what a row holds (default [`Gauge::sampling`]).
+    #[serde(default)]
+    pub sampling: Option<Sampling>,
     #[serde(default)]
     pub reference: Option<Reference>,
+}
+
+/// What a gauge's row holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sampling {
+    /// The value at the row's time.
+    Instant,
+    /// The mean over the steps since the previous row, each step's value weighted by its
+    /// Δt: what an integrating transducer read at the gauge interval reports. A single
+    /// step's spike then counts for its Δt, not for the whole interval it happened to be
+    /// sampled in. The mean is of the interval that ends at the row: it lags the row's time
+    /// by half an interval.
+    Mean,
 }
 
 impl Gauge {
     /// Inundation threshold depth.
     pub fn min_depth(&self) -> f64 {
         self.min_depth_m.unwrap_or(0.05)
+    }
+
+    /// What the gauge's rows hold: the value at the row's time unless the scene says
+    /// `mean`.
+    pub fn sampling(&self) -> Sampling {
+        self.sampling.unwrap_or(Sampling::Instant)
     }
 }
 
@@ -959,6 +982,7 @@ fn check_gauge(g: &Gauge, d: usize, key: &dyn Fn(&str) -> String) -> Result<(), 
         "sensor_diameter_m" | "normal" => g.kind == K::Pressure,
         "min_m" | "max_m" => matches!(g.kind, K::Force | K::Runup | K::Inundation),
         "shoreline" => g.kind == K::Runup,
+        "sampling" => matches!(g.kind, K::Pressure | K::Force | K::Velocity),
         _ => g.kind == K::Inundation,
     };
     let given = [
@@ -971,6 +995,7 @@ fn check_gauge(g: &Gauge, d: usize, key: &dyn Fn(&str) -> String) -> Result<(), 
         ("shoreline", g.shoreline),
         ("cell_m", g.cell_m.is_some()),
         ("min_depth_m", g.min_depth_m.is_some()),
+        ("sampling", g.sampling.is_some()),
     ];
     if let Some((k, _)) = given.iter().find(|(k, set)| *set && !uses(k)) {
         return Err(err(k, format!("a {kind} gauge does not take `{k}`")));
@@ -1377,6 +1402,11 @@ max_m = [0.4, 0.3]
                 "≥ 0",
             ),
             ("type = \"front\"\nname = \"f\"\nshoreline = true", "gauge[0].shoreline", "does not take"),
+            (
+                "type = \"water_level\"\nname = \"h\"\nposition_m = [0.2]\nsampling = \"mean\"",
+                "gauge[0].sampling",
+                "does not take",
+            ),
         ] {
             let e = with(gauge);
             assert_eq!(e.key, key, "{gauge}: {e}");
@@ -1385,7 +1415,7 @@ max_m = [0.4, 0.3]
             assert!(e.line > 25, "located in the gauge: {e}");
         }
         let ok = format!(
-            "{MINIMAL}\n[[gauge]]\ntype = \"pressure\"\nname = \"P\"\nposition_m = [0.0, 0.1]\nsensor_diameter_m = 0.01\nnormal = [1.0, 0.0]\n"
+            "{MINIMAL}\n[[gauge]]\ntype = \"pressure\"\nname = \"P\"\nposition_m = [0.0, 0.1]\nsensor_diameter_m = 0.01\nnormal = [1.0, 0.0]\nsampling = \"mean\"\n"
         );
         assert!(parse(&ok).is_ok());
     }

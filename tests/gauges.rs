@@ -179,3 +179,102 @@ fn still_water_gauges_read_hydrostatics_on_any_decomposition() {
     let _ = std::fs::remove_dir_all(&one);
     let _ = std::fs::remove_dir_all(&two);
 }
+
+/// A dam break against the left wall of the still-water tank (the column 0.2 m wide, its
+/// surge on the right wall by the end), with a sensor and a force gauge each read as the
+/// interval's mean (`sampling = "mean"`) and at the row's time (the default).
+fn surge_scene(gauge_interval_s: f64) -> String {
+    let gauges = r#"
+[[gauge]]
+type = "pressure"
+name = "mean"
+position_m = [0.6, 0.02]
+sensor_diameter_m = 0.02
+normal = [-1.0, 0.0]
+sampling = "mean"
+
+[[gauge]]
+type = "pressure"
+name = "now"
+position_m = [0.6, 0.02]
+sensor_diameter_m = 0.02
+normal = [-1.0, 0.0]
+
+[[gauge]]
+type = "force"
+name = "wall"
+min_m = [0.59, 0.0]
+max_m = [0.7, 0.6]
+sampling = "mean"
+
+[[gauge]]
+type = "force"
+name = "wall_now"
+min_m = [0.59, 0.0]
+max_m = [0.7, 0.6]
+"#;
+    let head = &SCENE[..SCENE.find("[[gauge]]").expect("gauges")];
+    head.replace("end_time_s = 0.3", "end_time_s = 0.4")
+        .replace("gauge_interval_s = 0.05", &format!("gauge_interval_s = {gauge_interval_s:e}"))
+        .replace("max_m = [0.6, 0.4]", "max_m = [0.2, 0.4]")
+        .replace("[simulation]\n", "[simulation]\ninitial_pressure = \"zero\"\n")
+        + gauges
+}
+
+fn rows(dir: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let csv = std::fs::read_to_string(dir.join("gauges.csv")).expect("gauges.csv");
+    let mut lines = csv.lines();
+    let header = lines.next().expect("header").split(',').map(String::from).collect();
+    (header, lines.map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect())
+}
+
+fn run_text(tag: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("eisph-gauges-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("out");
+    let scene = Scene::parse(text, &dir.join("surge.toml")).unwrap_or_else(|e| panic!("{e}"));
+    run(&scene, &RunOptions { out: dir.clone(), ranks: Some(1), threads: Some(1), ..RunOptions::default() })
+        .expect("run");
+    dir
+}
+
+#[test]
+fn interval_mean_gauges_hold_the_mean_of_every_step_since_the_last_row() {
+    const DT: f64 = 2.5e-4;
+    // rows every 20 steps, and (the same run) a row after every step
+    let (header, sparse) = rows(&run_text("sparse", &surge_scene(20.0 * DT)));
+    let (every_header, every) = rows(&run_text("every", &surge_scene(0.1 * DT)));
+    assert_eq!(header, every_header);
+    let col = |name: &str| header.iter().position(|c| c == name).unwrap_or_else(|| panic!("no {name}"));
+    let pairs = [(col("mean_Pa"), col("now_Pa")), (col("wall_Fx_N_m"), col("wall_now_Fx_N_m"))];
+    assert!(every.len() > 1500 && sparse.len() > 75, "{} and {} rows", every.len(), sparse.len());
+    for row in &every {
+        for (mean, now) in pairs {
+            assert_eq!(row[mean], row[now], "over one step the mean is the step's value, at t = {}", row[0]);
+        }
+    }
+    let step_of = |t: f64| (t / DT).round() as usize;
+    let (mut largest_gap, mut largest) = (0.0f64, 0.0f64);
+    for w in sparse.windows(2) {
+        let (from, to) = (step_of(w[0][0]), step_of(w[1][0]));
+        let steps: Vec<&Vec<f64>> = every.iter().filter(|r| (from + 1..=to).contains(&step_of(r[0]))).collect();
+        assert_eq!(steps.len(), to - from, "every step between the rows at {} and {}", w[0][0], w[1][0]);
+        for (mean, now) in pairs {
+            let expected = steps.iter().map(|r| DT * r[now]).sum::<f64>() / (steps.len() as f64 * DT);
+            let scale = steps.iter().map(|r| r[now].abs()).fold(1.0, f64::max);
+            assert!(
+                (w[1][mean] - expected).abs() <= 1e-8 * scale,
+                "{}: {} at t = {}, the steps' mean {expected}",
+                header[mean],
+                w[1][mean],
+                w[1][0]
+            );
+            assert_eq!(w[1][now], steps.last().unwrap()[now], "the instant reading is the row's step's value");
+            largest_gap = largest_gap.max((w[1][mean] - w[1][now]).abs() / scale);
+            largest = largest.max(scale);
+        }
+    }
+    println!("largest reading {largest}, largest mean − instant {largest_gap} of it");
+    assert!(largest > 100.0, "the surge loads the wall ({largest})");
+    assert!(largest_gap > 0.05, "somewhere the mean and the instant value part ({largest_gap} of the values)");
+}

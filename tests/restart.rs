@@ -1,7 +1,8 @@
 //! A run never loses work: a run stopped at a checkpoint and continued with `--restart`
 //! writes, byte for byte, the snapshots, gauge series and XDMF index of the same run never
-//! stopped — on one rank, on three in-process ranks, from two ranks to three, with inlets
-//! and with lazy walls; a run killed (SIGKILL) ten times at seeded random moments and
+//! stopped — on one rank, on three in-process ranks, from two ranks to three (with gauges
+//! that report their interval's mean, checkpointed between rows), with inlets and with
+//! lazy walls; a run killed (SIGKILL) ten times at seeded random moments and
 //! restarted each time ends the same; SIGTERM and SIGINT checkpoint, write the summary and
 //! exit within 10 s with the shell's code for the signal; a restart with another scene, a
 //! restart from a folder without checkpoints and a fresh run into a non-empty folder are
@@ -113,9 +114,30 @@ fn a_restart_on_one_rank_writes_the_bits_of_the_uninterrupted_run() {
     stopped_and_continued(&f.0, "one", 400, 200, 100, (1, 1));
 }
 
+/// Gauges that report their interval's mean (a sensor and the force on the wall the column
+/// stands against): what the interval had summed when the checkpoint was written goes on.
+const MEAN_GAUGES: &str = r#"
+[[gauge]]
+type = "pressure"
+name = "P_left"
+position_m = [0.0, 0.02]
+sensor_diameter_m = 0.01
+normal = [1.0, 0.0]
+sampling = "mean"
+
+[[gauge]]
+type = "force"
+name = "left"
+min_m = [-0.1, 0.0]
+max_m = [0.005, 0.5]
+sampling = "mean"
+"#;
+
 #[test]
 fn a_restart_on_three_ranks_and_from_two_ranks_to_three_writes_the_same_bits() {
     let f = common::scene_file("dam_break_2d", &[]);
+    let text = std::fs::read_to_string(&f.0).unwrap() + MEAN_GAUGES;
+    std::fs::write(&f.0, text).unwrap();
     stopped_and_continued(&f.0, "three", 400, 200, 200, (3, 3));
     stopped_and_continued(&f.0, "two-to-three", 400, 200, 70, (2, 3));
 }

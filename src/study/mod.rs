@@ -24,7 +24,8 @@
 //!   otherwise) of both, and correlation — in the
 //!   reference's units (its `scaling`: p/(ρ0 g H) against t √(g/H) for De Courcy's
 //!   sensors). The gauge is sampled as `eisph run` samples it (sensor-face average when it
-//!   has `sensor_diameter_m`) at the scene's gauge interval. The window is `--window
+//!   has `sensor_diameter_m`, the interval's mean when it says `sampling = "mean"`)
+//!   at the scene's gauge interval. The window is `--window
 //!   T0,T1` in the reference's time units, by default the reference's span; either is cut
 //!   to the simulated time. The error is the RMS; `secondary` |peak/reference peak − 1|;
 //!   `lead` the reference's peak time minus the simulation's. Each variant's gauge series
