@@ -1,5 +1,6 @@
-//! The scene's gauges: evaluated at every output time, written as one CSV row per output
-//! (`gauges.csv`, rewritten atomically), and plotted against their reference data.
+//! The scene's gauges: evaluated at every gauge time (those that report their interval's
+//! mean, [`Sampling::Mean`], after every step), written as one CSV row per gauge time
+//! (`gauges.csv`), and plotted against their reference data.
 
 use crate::output::write_atomic;
 use crate::plot::{Figure, HeatMap, Series, write_heat_map, write_png};
