@@ -10,7 +10,8 @@ phases φ of the sampling grid (0, ¼, ½, ¾ of Δ), the series a run with that
 would have written:
 
   instant  the value after the first step at or past each k Δ + φ (sampling = "instant")
-  mean     the Δt-weighted mean of the steps since the previous row (sampling = "mean")
+  mean     the Δt-weighted mean of the steps since the previous row (a window that ends
+           at the row; eisph's `sampling = "mean"` centres it on the row instead)
 
 and for each the first peak as `eisph study --error pressure --peak-smoothing WIDTH`
 takes it (the largest centred moving average of the piecewise-linear series within 0.5

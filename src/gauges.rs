@@ -112,12 +112,20 @@ struct Probe<const D: usize> {
     max_depth: Vec<f64>,
     /// Run-up: the highest fluid elevation so far (NaN before any fluid came).
     peak: f64,
-    /// Gauges that report their interval's mean: the sums since the last row.
+    /// Gauges that report their interval's mean: the sums of the window now open.
     mean: Option<Mean>,
 }
 
-/// The Δt-weighted sums of an interval-mean gauge's values since its last row, column by
-/// column; a step whose value is NaN (no fluid to read) does not count.
+/// The last row, while its interval-mean columns wait for the rest of their window: the
+/// row's index and the time its window ends.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Pending {
+    row: usize,
+    ends: f64,
+}
+
+/// The Δt-weighted sums of an interval-mean gauge's values over the steps of the window
+/// now open, column by column; a step whose value is NaN (no fluid to read) does not count.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Mean {
     sums: Vec<f64>,
@@ -138,7 +146,7 @@ impl Mean {
     }
 
     /// Puts the means into `values` (a column without a counted step keeps its value) and
-    /// starts the next interval.
+    /// starts the next window.
     fn close(&mut self, values: &mut [f64]) {
         for ((v, s), w) in values.iter_mut().zip(&self.sums).zip(&self.weights) {
             if *w > 0.0 {
@@ -169,10 +177,12 @@ pub struct GaugeState {
     rows: Vec<(f64, Vec<f64>)>,
     peaks: Vec<f64>,
     max_depth: Vec<Vec<f64>>,
-    /// The interval-mean gauges' sums since the last row (empty in checkpoints of builds
-    /// before them: the interval then starts again).
+    /// The interval-mean gauges' sums of the open window, and the row waiting for it
+    /// (absent in checkpoints of builds before them).
     #[serde(default)]
     means: Vec<Option<Mean>>,
+    #[serde(default)]
+    pending: Option<Pending>,
 }
 
 /// The gauges of a run and their recorded series.
@@ -183,6 +193,10 @@ pub struct Gauges<const D: usize> {
     rows: Vec<(f64, Vec<f64>)>,
     /// Rows already in `gauges.csv` ([`Gauges::append_csv`]).
     csv_rows: usize,
+    /// The gauge interval Δ: an interval-mean row at t ≈ k Δ holds the steps that end in
+    /// ((k − ½) Δ, (k + ½) Δ].
+    interval: f64,
+    pending: Option<Pending>,
     scene_dir: PathBuf,
     rho0: f64,
     gravity: f64,
@@ -216,6 +230,8 @@ impl<const D: usize> Gauges<D> {
             z_range: (domain.lo.z(), domain.hi.z()),
             rows: Vec::new(),
             csv_rows: 0,
+            interval: scene.simulation.gauge_interval_s.unwrap_or(scene.simulation.output_interval_s),
+            pending: None,
             scene_dir: scene.resolve(Path::new("")),
             rho0: scene.fluid.density_kg_m3,
             gravity: scene.fluid.gravity_m_s2,
@@ -304,11 +320,11 @@ impl<const D: usize> Gauges<D> {
     }
 
     /// Evaluates every gauge from the parts of all subdomains (in any order) and records
-    /// the row for `time`. Samples are put in id order first and the extrema are max/min
-    /// reductions, so the values do not depend on the decomposition. A gauge that reports
-    /// its interval's mean ([`Sampling::Mean`]) records the mean of the steps
-    /// [`Self::accumulate`]d since the last row and of this one, the end of a step of `dt`
-    /// (`None`: the run's first row, the value now).
+    /// the row for `time`, the end of a step of `dt` (`None`: the start). Samples are put
+    /// in id order first and the extrema are max/min reductions, so the values do not
+    /// depend on the decomposition. A gauge that reports its interval's mean
+    /// ([`Sampling::Mean`]) gets the mean over its window, centred on the row: the row waits
+    /// until [`Self::accumulate`] sees a step past the window (or [`Self::finish`]).
     pub fn record(
         &mut self,
         time: f64,
@@ -317,16 +333,47 @@ impl<const D: usize> Gauges<D> {
         c: &eisph_physics::stages::Constants,
         dx: f64,
     ) {
-        let mut values = self.evaluate(parts, c, dx, false);
-        for (p, v) in self.probes.iter_mut().zip(&mut values) {
-            if let Some(mean) = p.mean.as_mut() {
-                if let Some(dt) = dt {
-                    mean.add(dt, v);
-                }
-                mean.close(v);
-            }
+        let values = self.evaluate(parts, c, dx, false);
+        if let Some(dt) = dt {
+            self.count_step(time, dt, &values);
         }
         self.rows.push((time, values.concat()));
+        if self.averages() {
+            let k = (time / self.interval + 1e-9).floor();
+            self.pending = Some(Pending { row: self.rows.len() - 1, ends: (k + 0.5) * self.interval });
+        }
+    }
+
+    /// A step that ended at `time` with these values: first the waiting row's window closes
+    /// if the step ends past it, then the step counts in the open window.
+    fn count_step(&mut self, time: f64, dt: f64, values: &[Vec<f64>]) {
+        if self.pending.is_some_and(|p| time > p.ends + 1e-9 * self.interval) {
+            self.finish();
+        }
+        for (p, v) in self.probes.iter_mut().zip(values) {
+            if let Some(mean) = p.mean.as_mut() {
+                mean.add(dt, v);
+            }
+        }
+    }
+
+    /// Closes the waiting row's window with the steps it has (at the end of a run: the last
+    /// row's window is cut at the run's end) and puts its means in the row.
+    pub fn finish(&mut self) {
+        let Some(pending) = self.pending.take() else { return };
+        let widths: Vec<usize> = self.probes.iter().map(|p| self.gauge_columns(p).len()).collect();
+        let (mut at, row) = (0, &mut self.rows[pending.row].1);
+        for (p, width) in self.probes.iter_mut().zip(widths) {
+            if let Some(mean) = p.mean.as_mut() {
+                mean.close(&mut row[at..at + width]);
+            }
+            at += width;
+        }
+    }
+
+    /// Rows whose every column is final (all but a row waiting for its window).
+    fn complete_rows(&self) -> usize {
+        self.pending.map_or(self.rows.len(), |p| p.row)
     }
 
     /// Whether any gauge reports its interval's mean: the run then evaluates those gauges
@@ -341,15 +388,18 @@ impl<const D: usize> Gauges<D> {
         self.part(solver, true)
     }
 
-    /// Adds the values of the interval-mean gauges after a step of `dt` to their running
-    /// sums, for a step that records no row; [`Self::record`] takes the mean.
-    pub fn accumulate(&mut self, dt: f64, parts: Vec<LocalPart<D>>, c: &eisph_physics::stages::Constants, dx: f64) {
+    /// Counts the interval-mean gauges' values after a step of `dt` that ended at `time`
+    /// and records no row (closing the waiting row's window first if the step is past it).
+    pub fn accumulate(
+        &mut self,
+        time: f64,
+        dt: f64,
+        parts: Vec<LocalPart<D>>,
+        c: &eisph_physics::stages::Constants,
+        dx: f64,
+    ) {
         let values = self.evaluate(parts, c, dx, true);
-        for (p, v) in self.probes.iter_mut().zip(&values) {
-            if let Some(mean) = p.mean.as_mut() {
-                mean.add(dt, v);
-            }
-        }
+        self.count_step(time, dt, &values);
     }
 
     /// Every gauge's values from the parts of all subdomains, gauge by gauge (`means_only`:
@@ -459,7 +509,8 @@ impl<const D: usize> Gauges<D> {
         names.into_iter().zip(v.iter().copied()).collect()
     }
 
-    /// Rewrites `gauges.csv` in `out` with every row so far.
+    /// Rewrites `gauges.csv` in `out` with every row so far (but one waiting for its
+    /// window).
     pub fn write_csv(&self, out: &Path) -> Result<(), GaugeError> {
         let mut text = String::from("time_s");
         for c in self.columns() {
@@ -472,7 +523,7 @@ impl<const D: usize> Gauges<D> {
     }
 
     fn rows_as_csv(&self, from: usize, text: &mut String) {
-        for (t, v) in &self.rows[from..] {
+        for (t, v) in &self.rows[from..self.complete_rows()] {
             let _ = write!(text, "{t:.9}");
             for x in v {
                 let _ = write!(text, ",{x:.9e}");
@@ -481,14 +532,17 @@ impl<const D: usize> Gauges<D> {
         }
     }
 
-    /// Appends the rows recorded since the last call to `out/gauges.csv` (the first call
+    /// Appends the rows completed since the last call to `out/gauges.csv` (the first call
     /// writes the file whole, header included): a long run does not rewrite its series at
     /// every sample. A process killed mid-append can leave a cut last line; a restart
     /// writes the file again from the checkpoint's rows ([`Self::resume`]).
     pub fn append_csv(&mut self, out: &Path) -> Result<(), GaugeError> {
+        if self.csv_rows > 0 && self.csv_rows == self.complete_rows() {
+            return Ok(());
+        }
         if self.csv_rows == 0 {
             self.write_csv(out)?;
-            self.csv_rows = self.rows.len();
+            self.csv_rows = self.complete_rows();
             return Ok(());
         }
         let mut text = String::new();
@@ -497,7 +551,7 @@ impl<const D: usize> Gauges<D> {
         let io = |source| crate::output::OutputError::Io { path: path.clone(), source };
         let mut f = std::fs::OpenOptions::new().append(true).open(&path).map_err(io)?;
         std::io::Write::write_all(&mut f, text.as_bytes()).map_err(io)?;
-        self.csv_rows = self.rows.len();
+        self.csv_rows = self.complete_rows();
         Ok(())
     }
 
@@ -508,6 +562,7 @@ impl<const D: usize> Gauges<D> {
             peaks: self.probes.iter().map(|p| p.peak).collect(),
             max_depth: self.probes.iter().map(|p| p.max_depth.clone()).collect(),
             means: self.probes.iter().map(|p| p.mean.clone()).collect(),
+            pending: self.pending,
         }
     }
 
@@ -523,7 +578,8 @@ impl<const D: usize> Gauges<D> {
             && state.rows.iter().all(|(_, v)| v.len() == widths)
             && (state.means.is_empty()
                 || state.means.len() == n
-                    && state.means.iter().zip(&self.probes).all(|(m, p)| m.is_some() == p.mean.is_some()));
+                    && state.means.iter().zip(&self.probes).all(|(m, p)| m.is_some() == p.mean.is_some()))
+            && state.pending.is_none_or(|p| p.row < state.rows.len());
         if !fits {
             return Ok(false);
         }
@@ -533,13 +589,13 @@ impl<const D: usize> Gauges<D> {
         for ((p, peak), depth) in self.probes.iter_mut().zip(state.peaks).zip(state.max_depth) {
             (p.peak, p.max_depth) = (peak, depth);
         }
-        self.rows = state.rows;
+        (self.rows, self.pending) = (state.rows, state.pending);
         if let Some(out) = out
             && !self.rows.is_empty()
         {
             self.write_csv(out)?;
         }
-        self.csv_rows = self.rows.len();
+        self.csv_rows = self.complete_rows();
         Ok(true)
     }
 

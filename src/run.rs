@@ -501,7 +501,10 @@ impl<'a, const D: usize> GaugeSampler<'a, D> {
         let part = self.gauges.mean_part(&run.solver).encode();
         if let Some(parts) = Self::gather(run, part)? {
             let s = &run.solver;
-            self.gauges.accumulate(dt, parts, s.constants(), s.params().dx);
+            self.gauges.accumulate(s.time(), dt, parts, s.constants(), s.params().dx);
+            if let Some(out) = self.out {
+                self.gauges.append_csv(out)?;
+            }
         }
         Ok(())
     }
@@ -529,6 +532,19 @@ impl<C: Comm + ?Sized, const D: usize> Observer<C, D> for GaugeSampler<'_, D> {
             self.accumulate(run, stats.dt)?;
         }
         Ok(Control::Continue)
+    }
+
+    /// The last row's window is cut at the run's end (after the end state's checkpoint,
+    /// which keeps it open for a run taken further).
+    fn finish(&mut self, run: &mut Run<'_, C, D>) -> Result<(), RunError> {
+        if run.rank() != 0 {
+            return Ok(()); // rank 0 records the rows
+        }
+        self.gauges.finish();
+        if let Some(out) = self.out {
+            self.gauges.append_csv(out)?;
+        }
+        Ok(())
     }
 
     fn key(&self) -> &'static str {

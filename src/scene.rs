@@ -626,11 +626,11 @@ pub struct Gauge {
 pub enum Sampling {
     /// The value at the row's time.
     Instant,
-    /// The mean over the steps since the previous row, each step's value weighted by its
-    /// Δt: what an integrating transducer read at the gauge interval reports. A single
-    /// step's spike then counts for its Δt, not for the whole interval it happened to be
-    /// sampled in. The mean is of the interval that ends at the row: it lags the row's time
-    /// by half an interval.
+    /// The mean over a gauge interval centred on the row (the row at t ≈ k Δ: the steps
+    /// that end in ((k − ½) Δ, (k + ½) Δ]), each step's value weighted by its Δt: what an
+    /// integrating transducer read at the gauge interval reports, without its lag. A
+    /// single step's spike then counts for its Δt, not for the whole interval it happened
+    /// to be sampled in.
     Mean,
 }
 

@@ -239,38 +239,46 @@ fn run_text(tag: &str, text: &str) -> PathBuf {
 }
 
 #[test]
-fn interval_mean_gauges_hold_the_mean_of_every_step_since_the_last_row() {
+fn interval_mean_gauges_hold_the_mean_of_the_steps_of_a_window_centred_on_the_row() {
     const DT: f64 = 2.5e-4;
-    // rows every 20 steps, and (the same run) a row after every step
+    // rows every 20 steps (81 to 0.4 s, the first at the start), and (the same run) a row
+    // after every step
     let (header, sparse) = rows(&run_text("sparse", &surge_scene(20.0 * DT)));
     let (every_header, every) = rows(&run_text("every", &surge_scene(0.1 * DT)));
     assert_eq!(header, every_header);
     let col = |name: &str| header.iter().position(|c| c == name).unwrap_or_else(|| panic!("no {name}"));
     let pairs = [(col("mean_Pa"), col("now_Pa")), (col("wall_Fx_N_m"), col("wall_now_Fx_N_m"))];
-    assert!(every.len() > 1500 && sparse.len() > 75, "{} and {} rows", every.len(), sparse.len());
+    assert!(every.len() > 1600 && sparse.len() == 81, "{} and {} rows", every.len(), sparse.len());
     for row in &every {
         for (mean, now) in pairs {
             assert_eq!(row[mean], row[now], "over one step the mean is the step's value, at t = {}", row[0]);
         }
     }
-    let step_of = |t: f64| (t / DT).round() as usize;
+    // row k (at step 20 k) holds the steps 20 k − 9 … 20 k + 10, those that end in
+    // ((k − ½) Δ, (k + ½) Δ]; the first row steps 1 … 10, the last its first half
+    let step_of = |t: f64| (t / DT).round() as i64;
+    let last = step_of(every.last().unwrap()[0]);
     let (mut largest_gap, mut largest) = (0.0f64, 0.0f64);
-    for w in sparse.windows(2) {
-        let (from, to) = (step_of(w[0][0]), step_of(w[1][0]));
-        let steps: Vec<&Vec<f64>> = every.iter().filter(|r| (from + 1..=to).contains(&step_of(r[0]))).collect();
-        assert_eq!(steps.len(), to - from, "every step between the rows at {} and {}", w[0][0], w[1][0]);
+    for row in &sparse {
+        let at = step_of(row[0]);
+        let window = (at - 9).max(1)..=(at + 10).min(last);
+        let steps: Vec<&Vec<f64>> = every.iter().filter(|r| window.contains(&step_of(r[0]))).collect();
+        assert_eq!(steps.len() as i64, window.end() - window.start() + 1, "the steps around t = {}", row[0]);
+        let now_row = every.iter().find(|r| step_of(r[0]) == at);
         for (mean, now) in pairs {
             let expected = steps.iter().map(|r| DT * r[now]).sum::<f64>() / (steps.len() as f64 * DT);
             let scale = steps.iter().map(|r| r[now].abs()).fold(1.0, f64::max);
             assert!(
-                (w[1][mean] - expected).abs() <= 1e-8 * scale,
+                (row[mean] - expected).abs() <= 1e-8 * scale,
                 "{}: {} at t = {}, the steps' mean {expected}",
                 header[mean],
-                w[1][mean],
-                w[1][0]
+                row[mean],
+                row[0]
             );
-            assert_eq!(w[1][now], steps.last().unwrap()[now], "the instant reading is the row's step's value");
-            largest_gap = largest_gap.max((w[1][mean] - w[1][now]).abs() / scale);
+            if let Some(r) = now_row {
+                assert_eq!(row[now], r[now], "the instant reading is the row's step's value");
+            }
+            largest_gap = largest_gap.max((row[mean] - row[now]).abs() / scale);
             largest = largest.max(scale);
         }
     }

@@ -1,7 +1,7 @@
 //! A run never loses work: a run stopped at a checkpoint and continued with `--restart`
 //! writes, byte for byte, the snapshots, gauge series and XDMF index of the same run never
 //! stopped — on one rank, on three in-process ranks, from two ranks to three (with gauges
-//! that report their interval's mean, checkpointed between rows), with inlets and with
+//! that report their interval's mean, checkpointed inside a window), with inlets and with
 //! lazy walls; a run killed (SIGKILL) ten times at seeded random moments and
 //! restarted each time ends the same; SIGTERM and SIGINT checkpoint, write the summary and
 //! exit within 10 s with the shell's code for the signal; a restart with another scene, a
@@ -115,7 +115,9 @@ fn a_restart_on_one_rank_writes_the_bits_of_the_uninterrupted_run() {
 }
 
 /// Gauges that report their interval's mean (a sensor and the force on the wall the column
-/// stands against): what the interval had summed when the checkpoint was written goes on.
+/// stands against): what the window had summed when the checkpoint was written goes on,
+/// and the row waiting for it (a finished run's last row, cut at its end, is taken
+/// further whole).
 const MEAN_GAUGES: &str = r#"
 [[gauge]]
 type = "pressure"
@@ -145,6 +147,8 @@ fn a_restart_on_three_ranks_and_from_two_ranks_to_three_writes_the_same_bits() {
 #[test]
 fn a_finished_run_is_taken_further_with_the_bits_of_a_longer_one() {
     let f = common::scene_file("dam_break_2d", &[]);
+    let text = std::fs::read_to_string(&f.0).unwrap() + MEAN_GAUGES;
+    std::fs::write(&f.0, text).unwrap();
     let s = f.0.to_str().unwrap();
     let dir = scratch("further");
     let (long, short) = (dir.join("long"), dir.join("short"));
