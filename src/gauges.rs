@@ -483,12 +483,6 @@ impl<const D: usize> Gauges<D> {
         all
     }
 
-    /// Evaluates every gauge of a single subdomain now and records the row.
-    pub fn sample(&mut self, solver: &Solver<D>) {
-        let part = self.local_part(solver);
-        self.record(solver.time(), None, vec![part], solver.constants(), solver.params().dx);
-    }
-
     /// The recorded series of CSV column `k`.
     pub fn series(&self, k: usize) -> Vec<(f64, f64)> {
         self.rows.iter().map(|(t, v)| (*t, v[k])).collect()
